@@ -1,0 +1,1 @@
+"""Bytes at the edges: transports, telegram codecs and file readers (``seapath.io``)."""
