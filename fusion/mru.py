@@ -1,0 +1,524 @@
+"""The motion reference unit core: the strap-down design of the seed paper (Figure 1).
+
+Push-based and pure: samples in, state out. ``seapath run`` and ``seapath replay``
+drive the same object. Per IMU sample (rate taken from the data):
+
+* block 4/5 (a-priori compensation, eq. 2) is applied to each block of samples by
+  :class:`~seapath.fusion.calibration.ImuCalibration`;
+* block 7 removes the run-time gyro bias estimate;
+* block 10 integrates the coning-corrected increment (eqs. 7, 8) and removes the
+  rotation of the navigation frame (Earth rate + transport rate);
+* block 8 rotates the sculling-compensated velocity increment to ``n``;
+* block 11 forms the specific force at the vessel CG (lever arm, eq. 11) and,
+  once per filter interval, the attitude error vector: the tilt error from the
+  horizontal components of the averaged, manoeuvre-corrected specific force
+  (eqs. 9 and 12; the averaging over the interval is the anti-alias filter ahead
+  of decimation to the filter rate) and the heading error from an external
+  heading or the magnetometer (eq. 10);
+* block 12 (:class:`~seapath.fusion.gyro_kf.GyroErrorKf`) estimates attitude error
+  and gyro bias; both are fed back.
+
+Sign corrections to the scanned paper, derived in ``docs/ARCHITECTURE.md`` and
+pinned by tests: with ``C_true = (I + [eps x]) C_est`` and ``f`` the specific force
+(``(0, 0, -g)`` at rest), eq. (9) reads ``eps_N = -f_E / g``, ``eps_E = +f_N / g``;
+eq. (10) reads ``eps_D = var - atan2(b_E, b_N)``; eq. (12) subtracts the manoeuvre
+acceleration ``R(psi) [du/dt - r w, dw/dt + r u, 0]`` where ``r`` is the yaw rate
+about the vertical (the paper's "Y axis" is the body down axis in FRD) and
+``u``, ``w`` are the log's longitudinal and transverse speeds.
+
+Alignment: for ``level_time_s`` the attitude is integrated relative to the first
+body frame while the specific force is accumulated in that frame; its mean gives
+the direction of gravity (levelling that tolerates the ship's motion). Heading
+comes from an external heading, the magnetometer or a GNSS course, in that order.
+The state is ``ALIGNING`` until the filter's tilt (and, if aided, heading)
+standard deviations fall below the configured limits, then ``NOMINAL``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import earth
+from .calibration import ImuCalibration
+from .gyro_kf import GyroErrorKf, GyroKfNoise
+from .strapdown import (Quat, Vec, attitude_update, coning_rotation, cross, euler_to_quat, exp_series,
+                        qmul, qnormalize, quat_to_euler, rotate, sculling_dv)
+from .types import CourseOverGround, Heading, SpeedLog
+
+Array = NDArray[np.float64]
+DEG = math.pi / 180.0
+
+ALIGNING = "ALIGNING"
+NOMINAL = "NOMINAL"
+
+
+@dataclass(frozen=True)
+class MruConfig:
+    """Everything the core needs, in SI units (converted from TOML in one place)."""
+
+    calibration: ImuCalibration = field(default_factory=ImuCalibration)
+    lever_imu_to_cg_b: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    latitude_rad: float = math.nan          # used until a position arrives; nan: no Earth-rate removal
+    height_m: float = 0.0
+    gyro_arw_rad_sqrt_s: float = 0.15 * DEG / 60.0
+    gyro_bias_rw_rad_s_sqrt_s: float = 0.002 * DEG / math.sqrt(300.0)
+    gyro_bias_sigma0_rad_s: float = 0.01 * DEG
+    level_time_s: float = 10.0
+    kf_interval_s: float = 1.0
+    tilt_sigma0_rad: float = 2.0 * DEG
+    tilt_noise_floor_rad: float = 0.2 * DEG
+    tilt_noise_window_s: float = 120.0
+    heading_sigma_rad: float = 0.2 * DEG
+    magnetic_sigma_rad: float = 1.0 * DEG
+    magnetic_variation_rad: float = math.nan
+    use_heading: bool = True
+    use_magnetometer: bool = True
+    use_speedlog: bool = True
+    aligned_tilt_sigma_rad: float = 0.1 * DEG
+    aligned_heading_sigma_rad: float = 1.0 * DEG
+    gate_sigma: float = 5.0
+    max_gap_s: float = 0.5
+    heading_reset_rad: float = 10.0 * DEG
+    speedlog_timeout_s: float = 5.0
+    speedlog_derivative_tau_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        positive = ("gyro_arw_rad_sqrt_s", "gyro_bias_rw_rad_s_sqrt_s", "gyro_bias_sigma0_rad_s", "level_time_s",
+                    "kf_interval_s", "tilt_sigma0_rad", "tilt_noise_floor_rad", "tilt_noise_window_s",
+                    "heading_sigma_rad", "magnetic_sigma_rad", "aligned_tilt_sigma_rad", "gate_sigma", "max_gap_s")
+        for name in positive:
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"MruConfig.{name} must be a positive finite number, found {v!r}")
+
+
+@dataclass
+class MruBlock:
+    """Outputs of one block of IMU samples (arrays of length N; nan while levelling)."""
+
+    t: Array
+    roll: Array
+    pitch: Array
+    heading: Array
+    rate_b: Array         # (N, 3) compensated body rate omega_ib_b [rad/s]
+    f_n: Array            # (N, 3) specific force at the IMU in n [m/s^2]
+    a_down: Array         # (N,) vertical kinematic acceleration at the IMU, + down [m/s^2]
+    status: list[str]
+
+
+class _SpeedLogState:
+    """Latest speed-log speeds and their filtered time derivatives."""
+
+    def __init__(self, tau_s: float) -> None:
+        self.tau_s = tau_s
+        self.t = -math.inf
+        self.u = self.w = math.nan
+        self.du = self.dw = 0.0
+
+    def add(self, m: SpeedLog) -> None:
+        w = m.transverse if math.isfinite(m.transverse) else 0.0
+        dt = m.t - self.t
+        if math.isfinite(self.u) and 0.0 < dt < 10.0:
+            k = dt / (self.tau_s + dt)
+            self.du += k * ((m.longitudinal - self.u) / dt - self.du)
+            self.dw += k * ((w - self.w) / dt - self.dw)
+        elif not (0.0 < dt < 10.0):
+            self.du = self.dw = 0.0
+        self.t, self.u, self.w = m.t, m.longitudinal, w
+
+
+class Mru:
+    """Strap-down attitude core with gravity erection and gyro error Kalman filter."""
+
+    def __init__(self, cfg: MruConfig) -> None:
+        self.cfg = cfg
+        self.status = ALIGNING
+        self.aligned_at: float | None = None
+        self.t0: float | None = None
+        self.t_prev: float | None = None
+        self.q: Quat = (1.0, 0.0, 0.0, 0.0)
+        self.bias_b = [0.0, 0.0, 0.0]
+        self.kf = GyroErrorKf(GyroKfNoise(cfg.gyro_arw_rad_sqrt_s, cfg.gyro_bias_rw_rad_s_sqrt_s),
+                              cfg.tilt_sigma0_rad, math.pi, cfg.gyro_bias_sigma0_rad_s)
+        self.heading_known = False
+        self.counters = {"imu_samples": 0, "time_gaps": 0, "time_backwards": 0, "nonfinite_samples": 0,
+                         "tilt_rejected": 0, "heading_rejected": 0, "heading_resets": 0, "kf_updates": 0}
+        self._dtheta_prev: Vec = (0.0, 0.0, 0.0)
+        self._dtheta_prev2: Vec = (0.0, 0.0, 0.0)
+        self._dv_prev: Vec = (0.0, 0.0, 0.0)
+        self._w_prev: Vec | None = None
+        self._lat = cfg.latitude_rad
+        self._h = cfg.height_m
+        self._vel_n: Vec | None = None
+        self._g = earth.gravity(cfg.latitude_rad if math.isfinite(cfg.latitude_rad) else 0.0, cfg.height_m)
+        self._w_in: Vec = (0.0, 0.0, 0.0)
+        self._update_nav_rates()
+        # levelling
+        self._levelled = False
+        self._level_sum = [0.0, 0.0, 0.0]
+        self._level_time = 0.0
+        # filter interval accumulators
+        self._acc_f = [0.0, 0.0, 0.0]
+        self._acc_b = [0.0, 0.0, 0.0]
+        self._acc_n = 0
+        self._acc_mag_n = 0
+        self._acc_time = 0.0
+        self._heading_at_kf: float | None = None
+        self._heading_sum = 0.0
+        self._heading_n = 0
+        self._heading_var = cfg.heading_sigma_rad**2
+        self._tilt_ms = cfg.tilt_sigma0_rad**2
+        self._speedlog = _SpeedLogState(cfg.speedlog_derivative_tau_s)
+        self._course: CourseOverGround | None = None
+        self._last_heading_meas: Heading | None = None
+        self.last_nis = np.zeros(3)
+
+    # ------------------------------------------------------------------ aiding inputs
+    def set_position(self, lat_rad: float, h_m: float) -> None:
+        """Position for gravity, Earth rate and transport rate (from GNSS or config)."""
+        if math.isfinite(lat_rad) and math.isfinite(h_m):
+            self._lat, self._h = lat_rad, h_m
+            self._g = earth.gravity(lat_rad, h_m)
+            self._update_nav_rates()
+
+    def set_velocity(self, vel_n: Vec | None) -> None:
+        """Earth-relative velocity of the vessel in n [m/s] (None: unknown)."""
+        self._vel_n = None if vel_n is None else (float(vel_n[0]), float(vel_n[1]), float(vel_n[2]))
+        self._update_nav_rates()
+
+    def add_heading(self, m: Heading) -> None:
+        """External true heading (HDT/THS): eq. (10) alternative."""
+        if not (self.cfg.use_heading and math.isfinite(m.heading)):
+            return
+        self._last_heading_meas = m
+        if math.isfinite(m.sigma) and m.sigma > 0.0:
+            self._heading_var = m.sigma**2
+        if not self._levelled:
+            return
+        err = _wrap(m.heading - self.euler()[2])
+        if not self.heading_known or abs(err) > self.cfg.heading_reset_rad and self.kf.sigma_attitude[2] > 5 * DEG:
+            self._rotate_heading(err)
+            return
+        self._heading_sum += err
+        self._heading_n += 1
+
+    def add_speedlog(self, m: SpeedLog) -> None:
+        if self.cfg.use_speedlog and math.isfinite(m.longitudinal):
+            self._speedlog.add(m)
+
+    def add_course(self, m: CourseOverGround) -> None:
+        """GNSS course over ground: used for coarse heading when nothing better exists."""
+        self._course = m
+        if self._levelled and not self.heading_known and m.speed > 3.0 and math.isfinite(m.course):
+            self._rotate_heading(_wrap(m.course - self.euler()[2]))
+            self.kf.P[2, 2] = (10.0 * DEG) ** 2
+
+    # ------------------------------------------------------------------ IMU
+    def add_imu_block(self, t: Array, dtheta_s: Array, dv_s: Array, temperature_c: Array | None = None,
+                      mag_s: Array | None = None) -> MruBlock:
+        """Process N raw IMU samples (sensor frame) in time order; returns per-sample outputs."""
+        t = np.asarray(t, dtype=float).reshape(-1)
+        n = t.size
+        temp = np.full(n, math.nan) if temperature_c is None else np.asarray(temperature_c, dtype=float)
+        prev = self.t_prev if self.t_prev is not None else (t[0] - (t[1] - t[0] if n > 1 else 0.01))
+        dt = np.diff(np.concatenate([[prev], t]))
+        dt = np.where(dt > 0.0, dt, 1.0)     # bad intervals are rejected in _step; avoid /0 here
+        dth, dv = self.cfg.calibration.compensate_increments(dtheta_s, dv_s, dt, temp)
+        mag_b = None
+        if mag_s is not None and self.cfg.use_magnetometer and math.isfinite(self.cfg.magnetic_variation_rad):
+            mag_s = np.asarray(mag_s, dtype=float)
+            if np.isfinite(mag_s).any():
+                mag_b = self.cfg.calibration.mag.compensate(mag_s, temp).tolist()
+        out = _BlockBuilder(n)
+        dth_l, dv_l, t_l = dth.tolist(), dv.tolist(), t.tolist()
+        for i in range(n):
+            self._step(t_l[i], dth_l[i], dv_l[i], None if mag_b is None else mag_b[i], out)
+        return out.build(t)
+
+    def _step(self, t: float, dth: list[float], dv: list[float], mag: list[float] | None,
+              out: "_BlockBuilder") -> None:
+        self.counters["imu_samples"] += 1
+        if self.t_prev is None:
+            self.t0 = self.t_prev = t
+            out.nan(self.status)
+            return
+        dt = t - self.t_prev
+        if not (math.isfinite(dt) and all(map(math.isfinite, dth)) and all(map(math.isfinite, dv))):
+            self.counters["nonfinite_samples"] += 1
+            out.nan(self.status)
+            return
+        if dt <= 0.0:
+            self.counters["time_backwards"] += 1
+            out.nan(self.status)
+            return
+        self.t_prev = t
+        if dt > self.cfg.max_gap_s:
+            self.counters["time_gaps"] += 1
+            self._dtheta_prev = self._dtheta_prev2 = self._dv_prev = (0.0, 0.0, 0.0)
+            self._w_prev = None
+            out.nan(self.status)
+            return
+        b = self.bias_b
+        dth_c: Vec = (dth[0] - b[0] * dt, dth[1] - b[1] * dt, dth[2] - b[2] * dt)
+        dv_t: Vec = (dv[0], dv[1], dv[2])
+        phi = coning_rotation(dth_c, self._dtheta_prev, self._dtheta_prev2)
+        dv_b = sculling_dv(dth_c, dv_t, self._dtheta_prev, self._dv_prev)
+        dv_n = rotate(self.q, dv_b)
+        w_in = self._w_in
+        self.q = qnormalize(attitude_update(self.q, phi, (w_in[0] * dt, w_in[1] * dt, w_in[2] * dt)))
+        self._dtheta_prev2 = self._dtheta_prev
+        self._dtheta_prev, self._dv_prev = dth_c, dv_t
+        inv = 1.0 / dt
+        f_n = (dv_n[0] * inv, dv_n[1] * inv, dv_n[2] * inv)
+        w_b = (dth_c[0] * inv, dth_c[1] * inv, dth_c[2] * inv)
+        if not self._levelled:
+            self._level(dt, dv_n)
+            out.nan(self.status, w_b, f_n)
+            return
+        self._accumulate(f_n, w_b, dt, mag)
+        roll, pitch, heading = quat_to_euler(self.q)
+        out.add(roll, pitch, heading, w_b, f_n, f_n[2] + self._g, self.status)
+        if self._acc_time >= self.cfg.kf_interval_s - 1e-9:
+            self._filter_step(t)
+
+    # ------------------------------------------------------------------ block 11
+    def _accumulate(self, f_n: Vec, w_b: Vec, dt: float, mag: list[float] | None) -> None:
+        """Specific force at the CG (eq. 11), summed over the filter interval."""
+        p = self.cfg.lever_imu_to_cg_b
+        if p[0] or p[1] or p[2]:
+            w_prev = self._w_prev or w_b
+            wdot = ((w_b[0] - w_prev[0]) / dt, (w_b[1] - w_prev[1]) / dt, (w_b[2] - w_prev[2]) / dt)
+            c = cross(w_b, cross(w_b, p))
+            d = cross(wdot, p)
+            lever = rotate(self.q, (c[0] + d[0], c[1] + d[1], c[2] + d[2]))
+            f_n = (f_n[0] + lever[0], f_n[1] + lever[1], f_n[2] + lever[2])
+        self._w_prev = w_b
+        a = self._acc_f
+        a[0] += f_n[0] * dt
+        a[1] += f_n[1] * dt
+        a[2] += f_n[2] * dt
+        if mag is not None and all(map(math.isfinite, mag)):
+            m = rotate(self.q, (mag[0], mag[1], mag[2]))
+            self._acc_b[0] += m[0]
+            self._acc_b[1] += m[1]
+            self._acc_b[2] += m[2]
+            self._acc_mag_n += 1
+        self._acc_n += 1
+        self._acc_time += dt
+
+    def _manoeuvre_acceleration_n(self, t: float, heading: float, yaw_rate: float) -> Vec:
+        """Eq. (12): horizontal kinematic acceleration from the speed log and the yaw rate."""
+        s = self._speedlog
+        if not (self.cfg.use_speedlog and math.isfinite(s.u) and t - s.t < self.cfg.speedlog_timeout_s):
+            return (0.0, 0.0, 0.0)
+        ax = s.du - yaw_rate * s.w
+        ay = s.dw + yaw_rate * s.u
+        ch, sh = math.cos(heading), math.sin(heading)
+        return (ch * ax - sh * ay, sh * ax + ch * ay, 0.0)
+
+    def _coriolis_n(self) -> Vec:
+        """(2 w_ie + w_en) x v: the part of specific force that is not vessel acceleration."""
+        v = self._velocity_estimate()
+        if v is None or not math.isfinite(self._lat):
+            return (0.0, 0.0, 0.0)
+        w_ie = earth.earth_rate_n(self._lat)
+        w = self._w_in
+        return cross((w_ie[0] + w[0], w_ie[1] + w[1], w_ie[2] + w[2]), v)
+
+    def _velocity_estimate(self) -> Vec | None:
+        if self._vel_n is not None:
+            return self._vel_n
+        s = self._speedlog
+        if math.isfinite(s.u) and self.t_prev is not None and self.t_prev - s.t < self.cfg.speedlog_timeout_s:
+            h = self.euler()[2]
+            return (math.cos(h) * s.u - math.sin(h) * s.w, math.sin(h) * s.u + math.cos(h) * s.w, 0.0)
+        return None
+
+    # ------------------------------------------------------------------ block 12
+    def _filter_step(self, t: float) -> None:
+        T = self._acc_time
+        roll, pitch, heading = quat_to_euler(self.q)
+        prev_h = self._heading_at_kf if self._heading_at_kf is not None else heading
+        yaw_rate = _wrap(heading - prev_h) / T
+        self._heading_at_kf = heading
+        f = [x / T for x in self._acc_f]
+        man = self._manoeuvre_acceleration_n(t, heading, yaw_rate)
+        cor = self._coriolis_n()
+        fN = f[0] - man[0] - cor[0]
+        fE = f[1] - man[1] - cor[1]
+        z_tilt = np.array([-fE / self._g, fN / self._g])              # eq. (9), derived signs
+        C = _dcm(self.q)
+        self.kf.predict(T, C)
+        self._update_tilt(z_tilt, T)
+        self._update_heading()
+        eps, db = self.kf.take_correction()
+        self.q = qnormalize(qmul(exp_series((eps[0], eps[1], eps[2])), self.q))
+        self.bias_b = [self.bias_b[i] + db[i] for i in range(3)]
+        self.counters["kf_updates"] += 1
+        self._acc_f = [0.0, 0.0, 0.0]
+        self._acc_b = [0.0, 0.0, 0.0]
+        self._acc_n = self._acc_mag_n = 0
+        self._acc_time = 0.0
+        self._check_aligned(t)
+
+    def _update_tilt(self, z: Array, T: float) -> None:
+        alpha = min(1.0, T / self.cfg.tilt_noise_window_s)
+        self._tilt_ms += alpha * (float(np.mean(z**2)) - self._tilt_ms)
+        r = max(self._tilt_ms, self.cfg.tilt_noise_floor_rad**2)
+        R = np.eye(2) * r
+        if self.status == NOMINAL:
+            nis = (z - self.kf.x[0:2]) ** 2 / np.array([self.kf.innovation_variance(i, r) for i in (0, 1)])
+            if np.any(nis > self.cfg.gate_sigma**2):
+                self.counters["tilt_rejected"] += 1
+                return
+        self.last_nis[0:2] = self.kf.update(z, np.array([0, 1]), R)
+
+    def _update_heading(self) -> None:
+        z, r = None, None
+        if self._heading_n:
+            z, r = self._heading_sum / self._heading_n, self._heading_var
+        elif self._acc_mag_n and math.isfinite(self.cfg.magnetic_variation_rad) and self.heading_known:
+            b = self._acc_b
+            z = _wrap(self.cfg.magnetic_variation_rad - math.atan2(b[1], b[0]))    # eq. (10), derived sign
+            r = self.cfg.magnetic_sigma_rad**2
+        self._heading_sum, self._heading_n = 0.0, 0
+        if z is None or r is None:
+            return
+        if self.status == NOMINAL and z**2 > self.cfg.gate_sigma**2 * self.kf.innovation_variance(2, r):
+            self.counters["heading_rejected"] += 1
+            return
+        self.last_nis[2] = self.kf.update(np.array([z]), np.array([2]), np.array([[r]]))[0]
+
+    def _check_aligned(self, t: float) -> None:
+        if self.status == NOMINAL:
+            return
+        sig = self.kf.sigma_attitude
+        heading_ok = (not self._heading_aided()) or sig[2] < self.cfg.aligned_heading_sigma_rad
+        if max(sig[0], sig[1]) < self.cfg.aligned_tilt_sigma_rad and heading_ok:
+            self.status = NOMINAL
+            self.aligned_at = t
+
+    def _heading_aided(self) -> bool:
+        return self._last_heading_meas is not None or (
+            self.cfg.use_magnetometer and math.isfinite(self.cfg.magnetic_variation_rad))
+
+    # ------------------------------------------------------------------ alignment
+    def _level(self, dt: float, dv_n: Vec) -> None:
+        """Accumulate specific force in the first body frame (q starts at identity)."""
+        s = self._level_sum
+        s[0] += dv_n[0]
+        s[1] += dv_n[1]
+        s[2] += dv_n[2]
+        self._level_time += dt
+        if self._level_time < self.cfg.level_time_s:
+            return
+        # mean f in the initial body frame b0 is -g "up" in b0: roll and pitch of b0
+        fx, fy, fz = (x / self._level_time for x in s)
+        roll0 = math.atan2(-fy, -fz)
+        pitch0 = math.atan2(fx, math.hypot(fy, fz))
+        heading0, known = self._initial_heading()
+        q_nb0 = euler_to_quat(roll0, pitch0, 0.0)
+        q = qmul(q_nb0, self.q)                               # q_nb = q_nb0 * q_b0b
+        r, p, h = quat_to_euler(q)
+        self.q = euler_to_quat(r, p, heading0 if known else h)
+        self.heading_known = known
+        if known:
+            self.kf.P[2, 2] = self._initial_heading_var()
+        self._levelled = True
+        self._acc_f = [0.0, 0.0, 0.0]
+        self._acc_time = 0.0
+        self._heading_at_kf = None
+
+    def _initial_heading(self) -> tuple[float, bool]:
+        m = self._last_heading_meas
+        if m is not None:
+            return m.heading, True
+        c = self._course
+        if c is not None and c.speed > 3.0 and math.isfinite(c.course):
+            return c.course, True
+        return 0.0, False
+
+    def _initial_heading_var(self) -> float:
+        if self._last_heading_meas is not None:
+            return max(self._heading_var, (0.5 * DEG) ** 2)
+        return (10.0 * DEG) ** 2
+
+    def _rotate_heading(self, err: float) -> None:
+        self.q = qnormalize(qmul(exp_series((0.0, 0.0, err)), self.q))
+        self.heading_known = True
+        self.kf.P[2, 2] = self._initial_heading_var()
+        self.kf.P[2, 0:2] = self.kf.P[0:2, 2] = 0.0
+        self.counters["heading_resets"] += 1
+        self._heading_at_kf = None
+
+    # ------------------------------------------------------------------ outputs
+    def euler(self) -> tuple[float, float, float]:
+        return quat_to_euler(self.q)
+
+    @property
+    def levelled(self) -> bool:
+        return self._levelled
+
+    @property
+    def alignment_time_s(self) -> float | None:
+        if self.aligned_at is None or self.t0 is None:
+            return None
+        return self.aligned_at - self.t0
+
+    @property
+    def gravity(self) -> float:
+        return self._g
+
+    def attitude_covariance(self) -> Array:
+        """3x3 covariance of the attitude error eps_n [rad^2] (N, E, D rotations)."""
+        return self.kf.P[0:3, 0:3].copy()
+
+    def _update_nav_rates(self) -> None:
+        if not math.isfinite(self._lat):
+            self._w_in = (0.0, 0.0, 0.0)
+            return
+        w = earth.earth_rate_n(self._lat)
+        v = self._vel_n
+        if v is not None:
+            w = w + earth.transport_rate_n(self._lat, self._h, np.array(v))
+        self._w_in = (float(w[0]), float(w[1]), float(w[2]))
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _dcm(q: Quat) -> Array:
+    w, x, y, z = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+class _BlockBuilder:
+    """Collects per-sample outputs in lists (cheap) and turns them into arrays once."""
+
+    _NAN3 = (math.nan, math.nan, math.nan)
+
+    def __init__(self, n: int) -> None:
+        self.rows: list[tuple] = []
+        self.status: list[str] = []
+
+    def add(self, roll: float, pitch: float, heading: float, w_b: Vec, f_n: Vec, a_down: float,
+            status: str) -> None:
+        self.rows.append((roll, pitch, heading, *w_b, *f_n, a_down))
+        self.status.append(status)
+
+    def nan(self, status: str, w_b: Vec = _NAN3, f_n: Vec = _NAN3) -> None:
+        self.rows.append((math.nan, math.nan, math.nan, *w_b, *f_n, math.nan))
+        self.status.append(status)
+
+    def build(self, t: Array) -> MruBlock:
+        a = np.array(self.rows, dtype=float).reshape(-1, 10)
+        return MruBlock(t=t, roll=a[:, 0], pitch=a[:, 1], heading=a[:, 2], rate_b=a[:, 3:6],
+                        f_n=a[:, 6:9], a_down=a[:, 9], status=self.status)
