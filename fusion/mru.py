@@ -174,6 +174,7 @@ class Mru:
         self._speedlog = _SpeedLogState(cfg.speedlog_derivative_tau_s)
         self._course: CourseOverGround | None = None
         self._last_heading_meas: Heading | None = None
+        self._last_mag_b: Vec | None = None
         self.last_nis = np.zeros(3)
 
     # ------------------------------------------------------------------ aiding inputs
@@ -275,6 +276,8 @@ class Mru:
         f_n = (dv_n[0] * inv, dv_n[1] * inv, dv_n[2] * inv)
         w_b = (dth_c[0] * inv, dth_c[1] * inv, dth_c[2] * inv)
         if not self._levelled:
+            if mag is not None and all(map(math.isfinite, mag)):
+                self._last_mag_b = (mag[0], mag[1], mag[2])
             self._level(dt, dv_n)
             out.nan(self.status, w_b, f_n)
             return
@@ -419,10 +422,10 @@ class Mru:
         fx, fy, fz = (x / self._level_time for x in s)
         roll0 = math.atan2(-fy, -fz)
         pitch0 = math.atan2(fx, math.hypot(fy, fz))
-        heading0, known = self._initial_heading()
         q_nb0 = euler_to_quat(roll0, pitch0, 0.0)
         q = qmul(q_nb0, self.q)                               # q_nb = q_nb0 * q_b0b
         r, p, h = quat_to_euler(q)
+        heading0, known = self._initial_heading(euler_to_quat(r, p, 0.0))
         self.q = euler_to_quat(r, p, heading0 if known else h)
         self.heading_known = known
         if known:
@@ -432,10 +435,15 @@ class Mru:
         self._acc_time = 0.0
         self._heading_at_kf = None
 
-    def _initial_heading(self) -> tuple[float, bool]:
+    def _initial_heading(self, q_level: Quat) -> tuple[float, bool]:
+        """Heading after levelling: external heading, magnetometer (eq. 10), GNSS course."""
         m = self._last_heading_meas
         if m is not None:
             return m.heading, True
+        var = self.cfg.magnetic_variation_rad
+        if self._last_mag_b is not None and self.cfg.use_magnetometer and math.isfinite(var):
+            b = rotate(q_level, self._last_mag_b)             # field seen with heading 0
+            return (var - math.atan2(b[1], b[0])) % (2.0 * math.pi), True
         c = self._course
         if c is not None and c.speed > 3.0 and math.isfinite(c.course):
             return c.course, True
@@ -444,6 +452,8 @@ class Mru:
     def _initial_heading_var(self) -> float:
         if self._last_heading_meas is not None:
             return max(self._heading_var, (0.5 * DEG) ** 2)
+        if self._last_mag_b is not None:
+            return max(self.cfg.magnetic_sigma_rad**2, (2.0 * DEG) ** 2)
         return (10.0 * DEG) ** 2
 
     def _rotate_heading(self, err: float) -> None:

@@ -1,0 +1,274 @@
+"""Configuration: a typed, frozen schema loaded once from TOML.
+
+Every key carries its unit in its name (``lever_arm_imu_to_cg_m``,
+``gyro_arw_deg_per_sqrt_h``). Values are range-checked, unknown sections and keys
+are errors that name the section and the key, and conversion to SI happens in
+exactly one place (:func:`mru_config`, :func:`heave_params`). The defaults below
+are those documented key by key in ``config/seapath.toml``; a config file
+overrides any subset of them.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, get_type_hints
+
+from .errors import ConfigError
+
+DEG = math.pi / 180.0
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+
+
+def _key(default: Any, lo: float | None = None, hi: float | None = None, choices: tuple | None = None,
+         doc: str = "") -> Any:
+    meta = {"lo": lo, "hi": hi, "choices": choices, "doc": doc}
+    if isinstance(default, (list, tuple, dict)):
+        return field(default_factory=lambda d=default: type(d)(d), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class VesselSection:
+    name: str = _key("simulated-vessel", doc="vessel name, used in zenoh keys and logs")
+    unit: str = _key("mru1", doc="name of this navigation unit")
+    lever_arm_imu_to_cg_m: tuple = _key((0.0, 0.0, 0.0), -200.0, 200.0, doc="IMU to vessel CG, body FRD")
+    lever_arm_imu_to_antenna_m: tuple = _key((0.0, 0.0, 0.0), -200.0, 200.0,
+                                             doc="IMU to GNSS antenna phase centre, body FRD")
+    initial_latitude_deg: float = _key(math.nan, -90.0, 90.0, doc="latitude used until GNSS gives one")
+
+
+@dataclass(frozen=True)
+class ImuSection:
+    calibration_file: str = _key("", doc="factory calibration file (relative to the config file); empty: identity")
+    gyro_arw_deg_per_sqrt_h: float = _key(0.15, 1e-4, 100.0)
+    gyro_bias_instability_deg_per_s: float = _key(0.003, 1e-6, 10.0, doc="bias change over the time below")
+    gyro_bias_instability_time_s: float = _key(300.0, 1.0, 1e6)
+    gyro_turn_on_bias_deg_per_s: float = _key(0.01, 1e-6, 100.0, doc="initial bias uncertainty, 1 sigma")
+    max_gap_s: float = _key(0.5, 0.001, 60.0, doc="longer gaps in IMU time restart the coning history")
+
+
+@dataclass(frozen=True)
+class MruSection:
+    level_time_s: float = _key(10.0, 0.5, 600.0)
+    filter_interval_s: float = _key(1.0, 0.05, 10.0)
+    tilt_sigma_initial_deg: float = _key(2.0, 0.01, 30.0)
+    tilt_noise_floor_deg: float = _key(0.2, 0.001, 10.0)
+    tilt_noise_window_s: float = _key(120.0, 1.0, 3600.0)
+    aligned_tilt_sigma_deg: float = _key(0.1, 0.001, 10.0)
+    aligned_heading_sigma_deg: float = _key(1.0, 0.001, 180.0)
+    gate_sigma: float = _key(5.0, 1.0, 100.0)
+    speedlog_derivative_time_s: float = _key(5.0, 0.1, 120.0)
+
+
+@dataclass(frozen=True)
+class AidingSection:
+    gnss: bool = _key(True)
+    heading: bool = _key(True)
+    speedlog: bool = _key(True)
+    magnetic: bool = _key(True)
+    heading_sigma_deg: float = _key(0.2, 0.001, 30.0, doc="external heading noise when the sentence has none")
+    magnetic_sigma_deg: float = _key(1.0, 0.01, 90.0)
+    magnetic_variation_deg: float = _key(math.nan, -180.0, 180.0, doc="east positive; nan: magnetometer unused")
+    gnss_timeout_s: float = _key(3.0, 0.1, 600.0)
+    dead_reckoning_limit_s: float = _key(600.0, 0.0, 86400.0, doc="DR on speed log + heading at most this long")
+    geoid_separation_m: float = _key(math.nan, -200.0, 200.0, doc="for GGA when the GNSS gives none")
+
+
+@dataclass(frozen=True)
+class HeaveSection:
+    period_s: float = _key(18.0, 2.0, 100.0, doc="high-pass cut-off period")
+    damping: float = _key(0.7, 0.1, 2.0)
+    auto: bool = _key(False, doc="adapt the period to the dominant wave period")
+
+
+@dataclass(frozen=True)
+class SourceSection:
+    kind: str = _key("simulator", choices=("simulator",), doc="sensor source of seapath run")
+    scenario: str = _key("transit")
+    seed: int = _key(1, 0, 2**31 - 1)
+    realtime: bool = _key(True, doc="pace the simulator at wall-clock time")
+    speedup: float = _key(1.0, 0.01, 10000.0, doc="with realtime: simulated seconds per wall second")
+
+
+@dataclass(frozen=True)
+class OutputSection:
+    kind: str = _key("stdout", choices=("stdout", "file", "udp"))
+    telegrams: tuple = _key(("GGA", "RMC", "VTG", "HDT", "ZDA", "PSXN20", "PSXN23"))
+    rate_hz: float = _key(20.0, 0.01, 200.0)
+    talker: str = _key("IN")
+    path: str = _key("", doc="file outputs")
+    address: str = _key("127.0.0.1", doc="udp outputs")
+    port: int = _key(0, 0, 65535)
+
+
+@dataclass(frozen=True)
+class LogSection:
+    directory: str = _key("logs")
+    level: str = _key("INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    status_interval_s: float = _key(1.0, 0.1, 3600.0)
+    solution_file: bool = _key(True, doc="write the solution CSV next to the raw recording")
+
+
+@dataclass(frozen=True)
+class Config:
+    vessel: VesselSection = field(default_factory=VesselSection)
+    imu: ImuSection = field(default_factory=ImuSection)
+    mru: MruSection = field(default_factory=MruSection)
+    aiding: AidingSection = field(default_factory=AidingSection)
+    heave: HeaveSection = field(default_factory=HeaveSection)
+    source: SourceSection = field(default_factory=SourceSection)
+    output: tuple = field(default_factory=lambda: (OutputSection(),))
+    log: LogSection = field(default_factory=LogSection)
+    path: str = ""
+
+
+_SECTIONS = {f.name: f for f in dataclasses.fields(Config) if f.name != "path"}
+_SECTION_TYPES = {"vessel": VesselSection, "imu": ImuSection, "mru": MruSection, "aiding": AidingSection,
+                  "heave": HeaveSection, "source": SourceSection, "output": OutputSection, "log": LogSection}
+
+
+def _convert(section: str, key: str, value: Any, f: dataclasses.Field, typ: Any) -> Any:
+    where = f"[{section}] {key}"
+    meta = f.metadata
+    if typ is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true or false, found {value!r}")
+        return value
+    if typ is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: expected an integer, found {value!r}")
+        return _range(where, value, meta)
+    if typ is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where}: expected a number, found {value!r}")
+        return _range(where, float(value), meta)
+    if typ is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, found {value!r}")
+        if meta.get("choices") and value not in meta["choices"]:
+            raise ConfigError(f"{where}: expected one of {', '.join(meta['choices'])}, found {value!r}")
+        return value
+    if typ is tuple:
+        return _tuple(where, value, f, meta)
+    raise ConfigError(f"{where}: unsupported type")  # pragma: no cover
+
+
+def _range(where: str, value: float, meta: dict) -> float:
+    if isinstance(value, float) and math.isnan(value):
+        return value                      # nan means "not set" for the keys that allow it
+    if not math.isfinite(value):
+        raise ConfigError(f"{where}: expected a finite number, found {value!r}")
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        raise ConfigError(f"{where}: expected a value in [{lo}, {hi}], found {value!r}")
+    return value
+
+
+def _tuple(where: str, value: Any, f: dataclasses.Field, meta: dict) -> tuple:
+    default = f.default_factory()  # type: ignore[misc]
+    if not isinstance(value, list):
+        raise ConfigError(f"{where}: expected a list, found {value!r}")
+    if default and isinstance(default[0], float):
+        if len(value) != len(default) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                 for v in value):
+            raise ConfigError(f"{where}: expected a list of {len(default)} numbers, found {value!r}")
+        return tuple(_range(where, float(v), meta) for v in value)
+    if not all(isinstance(v, str) for v in value):
+        raise ConfigError(f"{where}: expected a list of strings, found {value!r}")
+    return tuple(value)
+
+
+def _section(name: str, table: Any, cls: type) -> Any:
+    if not isinstance(table, dict):
+        raise ConfigError(f"[{name}]: expected a table, found {table!r}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    hints = get_type_hints(cls)
+    values = {}
+    for key, value in table.items():
+        if key not in fields:
+            raise ConfigError(f"[{name}] {key}: unknown key (known: {', '.join(fields)})")
+        values[key] = _convert(name, key, value, fields[key], hints[key])
+    return cls(**values)
+
+
+def from_dict(data: dict, path: str = "") -> Config:
+    """Validate a parsed TOML document against the schema."""
+    sections: dict[str, Any] = {}
+    for name, table in data.items():
+        if name not in _SECTIONS:
+            raise ConfigError(f"[{name}]: unknown section (known: {', '.join(_SECTIONS)})")
+        if name == "output":
+            tables = table if isinstance(table, list) else [table]
+            sections[name] = tuple(_section(name, t, OutputSection) for t in tables)
+        else:
+            sections[name] = _section(name, table, _SECTION_TYPES[name])
+    return Config(path=path, **sections)
+
+
+def load(path: str | Path | None) -> Config:
+    """Load and validate a TOML file; ``None`` gives the built-in defaults."""
+    if path is None:
+        return Config()
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: no such configuration file") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise ConfigError(f"{p}: not valid TOML: {e}") from None
+    try:
+        return from_dict(data, str(p))
+    except ConfigError as e:
+        raise ConfigError(f"{p}: {e}") from None
+
+
+def effective(cfg: Config) -> dict:
+    """The effective configuration as plain data (for the log and the zenoh config query)."""
+    return dataclasses.asdict(cfg)
+
+
+def calibration_path(cfg: Config) -> Path | None:
+    """The calibration file named by ``[imu] calibration_file``, resolved against the config file."""
+    name = cfg.imu.calibration_file
+    if not name:
+        return None
+    p = Path(name)
+    if not p.is_absolute():
+        base = Path(cfg.path).parent if cfg.path else CONFIG_DIR
+        p = base / p
+    return p
+
+
+def mru_config(cfg: Config, calibration: Any = None) -> Any:
+    """The MRU core's configuration in SI units (the one place where units are converted)."""
+    from .fusion.calibration import ImuCalibration
+    from .fusion.mru import MruConfig
+
+    imu, mru, aid = cfg.imu, cfg.mru, cfg.aiding
+    return MruConfig(
+        calibration=calibration if calibration is not None else ImuCalibration(),
+        lever_imu_to_cg_b=tuple(cfg.vessel.lever_arm_imu_to_cg_m),
+        latitude_rad=cfg.vessel.initial_latitude_deg * DEG,
+        gyro_arw_rad_sqrt_s=imu.gyro_arw_deg_per_sqrt_h * DEG / 60.0,
+        gyro_bias_rw_rad_s_sqrt_s=imu.gyro_bias_instability_deg_per_s * DEG / math.sqrt(imu.gyro_bias_instability_time_s),
+        gyro_bias_sigma0_rad_s=imu.gyro_turn_on_bias_deg_per_s * DEG,
+        level_time_s=mru.level_time_s,
+        kf_interval_s=mru.filter_interval_s,
+        tilt_sigma0_rad=mru.tilt_sigma_initial_deg * DEG,
+        tilt_noise_floor_rad=mru.tilt_noise_floor_deg * DEG,
+        tilt_noise_window_s=mru.tilt_noise_window_s,
+        heading_sigma_rad=aid.heading_sigma_deg * DEG,
+        magnetic_sigma_rad=aid.magnetic_sigma_deg * DEG,
+        magnetic_variation_rad=aid.magnetic_variation_deg * DEG,
+        use_heading=aid.heading,
+        use_magnetometer=aid.magnetic,
+        use_speedlog=aid.speedlog,
+        aligned_tilt_sigma_rad=mru.aligned_tilt_sigma_deg * DEG,
+        aligned_heading_sigma_rad=mru.aligned_heading_sigma_deg * DEG,
+        gate_sigma=mru.gate_sigma,
+        max_gap_s=imu.max_gap_s,
+        speedlog_derivative_tau_s=mru.speedlog_derivative_time_s,
+    )
