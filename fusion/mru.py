@@ -9,8 +9,8 @@ drive the same object. Per IMU sample (rate taken from the data):
 * block 10 integrates the coning-corrected increment (eqs. 7, 8) and removes the
   rotation of the navigation frame (Earth rate + transport rate);
 * block 8 rotates the sculling-compensated velocity increment to ``n``;
-* block 11 forms the specific force at the vessel CG (lever arm, eq. 11) and,
-  once per filter interval, the attitude error vector: the tilt error from the
+* block 11 forms, once per filter interval, the mean specific force at the
+  vessel CG (lever arm, eq. 11, in its integrated form) and the attitude error vector: the tilt error from the
   horizontal components of the averaged, manoeuvre-corrected specific force
   (eqs. 9 and 12; the averaging over the interval is the anti-alias filter ahead
   of decimation to the filter rate) and the heading error from an external
@@ -77,7 +77,7 @@ class MruConfig:
     use_heading: bool = True
     use_magnetometer: bool = True
     use_speedlog: bool = True
-    aligned_tilt_sigma_rad: float = 0.1 * DEG
+    aligned_tilt_sigma_rad: float = 0.2 * DEG
     aligned_heading_sigma_rad: float = 1.0 * DEG
     gate_sigma: float = 5.0
     max_gap_s: float = 0.5
@@ -150,6 +150,7 @@ class Mru:
         self._dtheta_prev2: Vec = (0.0, 0.0, 0.0)
         self._dv_prev: Vec = (0.0, 0.0, 0.0)
         self._w_prev: Vec | None = None
+        self._lever_v_start: Vec = (0.0, 0.0, 0.0)
         self._lat = cfg.latitude_rad
         self._h = cfg.height_m
         self._vel_n: Vec | None = None
@@ -278,27 +279,35 @@ class Mru:
         if not self._levelled:
             if mag is not None and all(map(math.isfinite, mag)):
                 self._last_mag_b = (mag[0], mag[1], mag[2])
-            self._level(dt, dv_n)
-            out.nan(self.status, w_b, f_n)
-            return
-        self._accumulate(f_n, w_b, dt, mag)
+            self._level(dt, f_n, w_b)
+            self._w_prev = w_b
+            return out.nan(self.status, w_b, f_n)
+        self._accumulate(f_n, dt, mag)
         roll, pitch, heading = quat_to_euler(self.q)
         out.add(roll, pitch, heading, w_b, f_n, f_n[2] + self._g, self.status)
         if self._acc_time >= self.cfg.kf_interval_s - 1e-9:
-            self._filter_step(t)
+            self._filter_step(t, w_b)
+        self._w_prev = w_b
 
     # ------------------------------------------------------------------ block 11
-    def _accumulate(self, f_n: Vec, w_b: Vec, dt: float, mag: list[float] | None) -> None:
-        """Specific force at the CG (eq. 11), summed over the filter interval."""
+    def _lever_velocity_n(self, w_b: Vec) -> Vec:
+        """Velocity of the CG relative to the IMU in n, ``C_nb (w x p)`` (eq. 11 integrated).
+
+        ``w_b`` is extrapolated from the mean rates of the last two samples to the
+        sample instant. The difference of this velocity across a filter interval,
+        divided by its length, is the interval mean of ``C_nb (Omega^2 + dOmega/dt) p``
+        of eq. (11); it needs no numerical derivative of the gyro rate, so vibration
+        is not rectified into a false tilt.
+        """
         p = self.cfg.lever_imu_to_cg_b
-        if p[0] or p[1] or p[2]:
-            w_prev = self._w_prev or w_b
-            wdot = ((w_b[0] - w_prev[0]) / dt, (w_b[1] - w_prev[1]) / dt, (w_b[2] - w_prev[2]) / dt)
-            c = cross(w_b, cross(w_b, p))
-            d = cross(wdot, p)
-            lever = rotate(self.q, (c[0] + d[0], c[1] + d[1], c[2] + d[2]))
-            f_n = (f_n[0] + lever[0], f_n[1] + lever[1], f_n[2] + lever[2])
-        self._w_prev = w_b
+        if not (p[0] or p[1] or p[2]):
+            return (0.0, 0.0, 0.0)
+        w_prev = self._w_prev or w_b
+        w = (1.5 * w_b[0] - 0.5 * w_prev[0], 1.5 * w_b[1] - 0.5 * w_prev[1], 1.5 * w_b[2] - 0.5 * w_prev[2])
+        return rotate(self.q, cross(w, p))
+
+    def _accumulate(self, f_n: Vec, dt: float, mag: list[float] | None) -> None:
+        """Specific force at the CG and magnetic field in n, summed over the filter interval."""
         a = self._acc_f
         a[0] += f_n[0] * dt
         a[1] += f_n[1] * dt
@@ -341,13 +350,15 @@ class Mru:
         return None
 
     # ------------------------------------------------------------------ block 12
-    def _filter_step(self, t: float) -> None:
+    def _filter_step(self, t: float, w_b: Vec) -> None:
         T = self._acc_time
         roll, pitch, heading = quat_to_euler(self.q)
         prev_h = self._heading_at_kf if self._heading_at_kf is not None else heading
         yaw_rate = _wrap(heading - prev_h) / T
         self._heading_at_kf = heading
-        f = [x / T for x in self._acc_f]
+        lever_v = self._lever_velocity_n(w_b)
+        lv0 = self._lever_v_start
+        f = [(self._acc_f[i] + lever_v[i] - lv0[i]) / T for i in range(3)]      # eq. (11)
         man = self._manoeuvre_acceleration_n(t, heading, yaw_rate)
         cor = self._coriolis_n()
         fN = f[0] - man[0] - cor[0]
@@ -365,6 +376,7 @@ class Mru:
         self._acc_b = [0.0, 0.0, 0.0]
         self._acc_n = self._acc_mag_n = 0
         self._acc_time = 0.0
+        self._lever_v_start = self._lever_velocity_n(w_b)
         self._check_aligned(t)
 
     def _update_tilt(self, z: Array, T: float) -> None:
@@ -409,17 +421,20 @@ class Mru:
             self.cfg.use_magnetometer and math.isfinite(self.cfg.magnetic_variation_rad))
 
     # ------------------------------------------------------------------ alignment
-    def _level(self, dt: float, dv_n: Vec) -> None:
+    def _level(self, dt: float, f_n: Vec, w_b: Vec) -> None:
         """Accumulate specific force in the first body frame (q starts at identity)."""
         s = self._level_sum
-        s[0] += dv_n[0]
-        s[1] += dv_n[1]
-        s[2] += dv_n[2]
+        if self._level_time == 0.0:
+            self._lever_v_start = self._lever_velocity_n(w_b)
+        s[0] += f_n[0] * dt
+        s[1] += f_n[1] * dt
+        s[2] += f_n[2] * dt
         self._level_time += dt
         if self._level_time < self.cfg.level_time_s:
             return
-        # mean f in the initial body frame b0 is -g "up" in b0: roll and pitch of b0
-        fx, fy, fz = (x / self._level_time for x in s)
+        # mean f at the CG (eq. 11) in the initial body frame b0 is -g "up" in b0: roll and pitch of b0
+        lv, lv0 = self._lever_velocity_n(w_b), self._lever_v_start
+        fx, fy, fz = ((s[i] + lv[i] - lv0[i]) / self._level_time for i in range(3))
         roll0 = math.atan2(-fy, -fz)
         pitch0 = math.atan2(fx, math.hypot(fy, fz))
         q_nb0 = euler_to_quat(roll0, pitch0, 0.0)
@@ -433,6 +448,7 @@ class Mru:
         self._levelled = True
         self._acc_f = [0.0, 0.0, 0.0]
         self._acc_time = 0.0
+        self._lever_v_start = self._lever_velocity_n(w_b)
         self._heading_at_kf = None
 
     def _initial_heading(self, q_level: Quat) -> tuple[float, bool]:

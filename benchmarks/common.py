@@ -1,0 +1,70 @@
+"""Shared helpers of the benchmarks: run the processor over a simulated scenario and score it."""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from seapath import config as config_mod
+from seapath.io.nmea_in import NmeaDecoder, NmeaGnssAssembler
+from seapath.processor import ImuArrays, Processor, SolutionBlock
+from seapath.sim.scenarios import Scenario, get_scenario
+from seapath.sim.simulator import LiveSimulator
+from seapath.sim.imu import TruthBlock
+
+
+@dataclass
+class Run:
+    solution: SolutionBlock
+    truth: TruthBlock
+    wall_s: float            # processor time only (simulation excluded)
+    processor: Processor
+
+    def errors_deg(self) -> dict[str, np.ndarray]:
+        s, tr = self.solution, self.truth
+        wrap = lambda a: (a + math.pi) % (2 * math.pi) - math.pi
+        return {"roll": np.degrees(s.roll - tr.euler[:, 0]), "pitch": np.degrees(s.pitch - tr.euler[:, 1]),
+                "heading": np.degrees(wrap(s.heading - tr.euler[:, 2]))}
+
+
+def installation_config(scn: Scenario, **aiding: Any) -> config_mod.Config:
+    """The configuration an installer would enter for the simulated vessel."""
+    cfg = config_mod.Config()
+    vessel = replace(cfg.vessel, lever_arm_imu_to_cg_m=tuple(-x for x in scn.lever_cg_to_imu_b),
+                     lever_arm_imu_to_antenna_m=tuple(scn.lever_imu_to_antenna_b),
+                     initial_latitude_deg=scn.start_lat_deg)
+    return replace(cfg, vessel=vessel, aiding=replace(cfg.aiding, geoid_separation_m=scn.geoid_sep_m, **aiding))
+
+
+def run_scenario(scenario: Scenario | str, duration_s: float, aiding: set[str], seed: int = 1,
+                 cfg: config_mod.Config | None = None, block_s: float = 1.0) -> Run:
+    scn = get_scenario(scenario)
+    sim = LiveSimulator(scn, seed=seed)
+    cfg = cfg or installation_config(scn)
+    proc = Processor(cfg, None, aiding)
+    dec, asm = NmeaDecoder(), NmeaGnssAssembler()
+    sols, truths, wall = [], [], 0.0
+    t_end = sim.t_s + duration_s
+    while sim.t_s < t_end - 1e-9:
+        b = sim.next_block(min(block_s, t_end - sim.t_s))
+        t0 = time.perf_counter()
+        events = []
+        for t, line in b.nmea:
+            events.extend(asm.feed(dec.decode(line, t)))
+        sols.append(proc.push(ImuArrays(b.t, b.dtheta, b.dv, b.temperature, b.mag), events))
+        wall += time.perf_counter() - t0
+        truths.append(b.truth)
+    return Run(SolutionBlock.concat(sols), TruthBlock.concatenate(truths), wall, proc)
+
+
+def rms(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x**2))) if x.size else math.nan
+
+
+def maxabs(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(np.max(np.abs(x))) if x.size else math.nan

@@ -1,0 +1,151 @@
+"""Command line: ``seapath run | simulate | replay | check-config``.
+
+Argument parsing only; the work is done by library classes. Errors on bad
+files, flags or configuration print one line naming the file, line or key and
+what was expected, and exit with status 2.
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import sys
+from typing import Sequence
+
+from .errors import SeapathError
+
+EXIT_USAGE = 2
+
+
+def _triple(text: str) -> tuple[float, float, float]:
+    try:
+        parts = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        parts = ()
+    if len(parts) != 3 or not all(math.isfinite(x) for x in parts):
+        raise argparse.ArgumentTypeError(f"expected three finite numbers X,Y,Z in metres, found {text!r}")
+    return parts  # type: ignore[return-value]
+
+
+def _aiding(text: str) -> set[str]:
+    from .processor import AIDING
+    if text.strip() == "none":
+        return set()
+    items = {x.strip() for x in text.split(",") if x.strip()}
+    bad = items - set(AIDING)
+    if bad or not items:
+        raise argparse.ArgumentTypeError(
+            f"expected 'none' or a comma-separated list of {','.join(AIDING)}, found {text!r}")
+    return items
+
+
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, found {text!r}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="seapath", description="Integrated GNSS/MRU navigation service for ships.")
+    p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("run", help="run the navigation daemon (built-in simulator without a config)")
+    r.add_argument("--config", help="TOML configuration file")
+    r.add_argument("--duration", type=_positive, help="stop after this many seconds of sensor time")
+
+    s = sub.add_parser("simulate", help="write a simulated dataset in the replay formats plus truth.csv")
+    s.add_argument("--scenario", required=True, help="scenario name (see 'seapath simulate --list')")
+    s.add_argument("--duration", type=_positive, required=True, help="seconds")
+    s.add_argument("--out", required=True, help="output directory")
+    s.add_argument("--seed", type=int, default=1)
+
+    rp = sub.add_parser("replay", help="process recorded files as fast as possible")
+    rp.add_argument("--imu", required=True, help="IMU increments file")
+    rp.add_argument("--nmea", help="time-tagged NMEA log")
+    rp.add_argument("--gnss", help="GNSS position file")
+    rp.add_argument("--gnss-vel", help="GNSS velocity file")
+    rp.add_argument("--lever-arm-antenna", type=_triple, help="IMU to GNSS antenna, body FRD, metres: X,Y,Z")
+    rp.add_argument("--aiding", type=_aiding, help="gnss,heading,speedlog,magnetic or none (default: all provided)")
+    rp.add_argument("--config", help="TOML configuration file")
+    rp.add_argument("--solution", required=True, help="output solution CSV")
+    rp.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    c = sub.add_parser("check-config", help="validate a configuration file and print the effective values")
+    c.add_argument("file")
+    return p
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from . import config
+    from .daemon import Daemon
+    cfg = config.load(args.config)
+    return Daemon(cfg, duration_s=args.duration).run()
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from .sim import dataset, scenarios
+    if args.scenario not in scenarios.SCENARIOS:
+        raise SeapathError(f"unknown scenario {args.scenario!r}; expected one of {', '.join(scenarios.SCENARIOS)}")
+    paths = dataset.write_dataset(args.out, args.scenario, args.duration, seed=args.seed)
+    for p in (paths.values() if isinstance(paths, dict) else paths or ()):
+        print(p)
+    return 0
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from . import config
+    from .replay import ReplayInputs, run_replay
+    cfg = config.load(args.config)
+    rep = run_replay(ReplayInputs(args.imu, args.nmea, args.gnss, args.gnss_vel), args.solution, cfg,
+                     aiding=args.aiding, lever_arm_antenna=args.lever_arm_antenna, progress=not args.no_progress)
+    err = sys.stderr
+    err.write(f"replayed {rep.samples} IMU samples, {rep.duration_s:.1f} s of data in {rep.wall_s:.2f} s "
+              f"({rep.realtime_factor:.0f}x real time)\n")
+    err.write(f"aiding used: {', '.join(rep.aiding_used) or 'none (inertial and gravity only)'}\n")
+    for note in rep.aiding_notes:
+        err.write(f"  note: {note}\n")
+    if rep.nmea_counts:
+        err.write("nmea: " + ", ".join(f"{k} {v}" for k, v in sorted(rep.nmea_counts.items())) + "\n")
+    for w in rep.warnings:
+        err.write(f"warning: {w}\n")
+    aligned = f"{rep.alignment_time_s:.0f} s" if rep.alignment_time_s is not None else "not reached"
+    err.write(f"alignment (NOMINAL): {aligned}; solution: {args.solution}\n")
+    return 0
+
+
+def _cmd_check_config(args: argparse.Namespace) -> int:
+    import json
+    from . import calfile, config
+    cfg = config.load(args.file)
+    cal = config.calibration_path(cfg)
+    if cal is not None:
+        calfile.load_calibration(cal)
+    print(json.dumps(config.effective(cfg), indent=2, default=str))
+    print(f"{args.file}: OK", file=sys.stderr)
+    return 0
+
+
+COMMANDS = {"run": _cmd_run, "simulate": _cmd_simulate, "replay": _cmd_replay, "check-config": _cmd_check_config}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, stream=sys.stderr,
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    try:
+        return COMMANDS[args.command](args)
+    except SeapathError as e:
+        print(f"seapath {args.command}: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,265 @@
+"""The processing chain shared by ``seapath run`` and ``seapath replay``.
+
+Problem: IMU samples arrive in blocks (a serial read, a simulator block, a chunk
+of a file) and aiding measurements (GNSS, heading, speed log) arrive as typed
+records with their own time stamps. Both must meet the MRU core in time order so
+that the live daemon and a replay give the same answer. The processor splits
+each IMU block at the aiding epochs, applies each record after the IMU samples
+up to its time, and keeps records newer than the block for the next call.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Iterable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import config as config_mod
+from .fusion.heave import RealtimeHeave
+from .fusion.mru import NOMINAL, Mru
+from .fusion.navigator import QUALITY_DR, QUALITY_NONE, PositionTracker
+from .fusion.strapdown import rotate
+from .fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading, SpeedLog, UtcTime
+
+Array = NDArray[np.float64]
+AIDING = ("gnss", "heading", "speedlog", "magnetic")
+LEVELLING = "LEVELLING"
+
+
+@dataclass
+class ImuArrays:
+    """A block of raw IMU samples in the sensor frame (see :class:`seapath.fusion.types.ImuSample`)."""
+
+    t: Array
+    dtheta: Array
+    dv: Array
+    temperature: Array | None = None
+    mag: Array | None = None
+
+    def slice(self, i0: int, i1: int) -> "ImuArrays":
+        cut = (lambda a: None if a is None else a[i0:i1])
+        return ImuArrays(self.t[i0:i1], self.dtheta[i0:i1], self.dv[i0:i1], cut(self.temperature), cut(self.mag))
+
+
+@dataclass
+class SolutionBlock:
+    """Solution at every IMU epoch of a block (arrays of length N)."""
+
+    t: Array
+    lat: Array
+    lon: Array
+    h: Array
+    vel_n: Array
+    roll: Array
+    pitch: Array
+    heading: Array
+    heave: Array
+    heave_rate: Array
+    rate_b: Array
+    sigma_att: Array          # (N, 3) 1-sigma of the attitude error about N, E, D [rad]
+    sigma_h: Array
+    quality: Array            # GGA quality
+    status: list[str]
+
+    @staticmethod
+    def concat(blocks: list["SolutionBlock"]) -> "SolutionBlock":
+        names = [f for f in SolutionBlock.__dataclass_fields__ if f != "status"]
+        parts = {n: np.concatenate([getattr(b, n) for b in blocks]) for n in names}
+        return SolutionBlock(status=[s for b in blocks for s in b.status], **parts)
+
+
+@dataclass
+class Snapshot:
+    """The newest solution epoch, as telegrams and the status line need it."""
+
+    t: float = math.nan
+    lat: float = math.nan
+    lon: float = math.nan
+    h: float = math.nan
+    vel_n: tuple = (math.nan, math.nan, math.nan)
+    roll: float = math.nan
+    pitch: float = math.nan
+    heading: float = math.nan
+    heave: float = math.nan
+    heave_rate: float = math.nan
+    rate_b: tuple = (math.nan, math.nan, math.nan)
+    sigma_att: tuple = (math.nan, math.nan, math.nan)
+    sigma_h: float = math.nan
+    quality: int = 0
+    status: str = LEVELLING
+    heading_aided: bool = False
+    heading_known: bool = False
+    heave_settled: bool = False
+    geoid_sep_m: float = math.nan
+    utc: float = math.nan
+    counters: dict = field(default_factory=dict)
+
+
+class Processor:
+    """MRU core + heave + position tracker, fed in time order (see module doc)."""
+
+    def __init__(self, cfg: config_mod.Config, calibration: Any = None,
+                 aiding: Iterable[str] | None = None) -> None:
+        self.cfg = cfg
+        self.aiding = frozenset(AIDING if aiding is None else aiding)
+        unknown = self.aiding - set(AIDING)
+        if unknown:
+            raise ValueError(f"unknown aiding {', '.join(sorted(unknown))}; expected some of {', '.join(AIDING)}")
+        mcfg = config_mod.mru_config(cfg, calibration)
+        from dataclasses import replace
+        mcfg = replace(mcfg, use_heading=mcfg.use_heading and "heading" in self.aiding,
+                       use_speedlog=mcfg.use_speedlog and "speedlog" in self.aiding,
+                       use_magnetometer=mcfg.use_magnetometer and "magnetic" in self.aiding)
+        self.mru = Mru(mcfg)
+        self.heave = RealtimeHeave(period_s=cfg.heave.period_s, damping=cfg.heave.damping, auto=cfg.heave.auto)
+        self.nav = PositionTracker(tuple(cfg.vessel.lever_arm_imu_to_antenna_m), cfg.aiding.gnss_timeout_s,
+                                   cfg.aiding.dead_reckoning_limit_s)
+        self.nav.geoid_sep_m = cfg.aiding.geoid_separation_m
+        self._pending: list[tuple[float, int, Any]] = []
+        self._seq = 0
+        self._t_heave: float | None = None
+        self.utc_offset = math.nan
+        self.snapshot = Snapshot()
+        self.counters = {"events": 0, "events_unused": 0, "events_late": 0, "utc_jumps": 0}
+        self._handlers = {GnssFix: self._on_fix, GnssVelocity: self._on_velocity,
+                          CourseOverGround: self._on_course, Heading: self._on_heading,
+                          SpeedLog: self._on_speedlog, UtcTime: self._on_utc}
+        self._aiding_of = {GnssFix: "gnss", GnssVelocity: "gnss", CourseOverGround: "gnss",
+                           Heading: "heading", SpeedLog: "speedlog"}
+        self._last_rate_b: Array | None = None
+
+    # ---------------------------------------------------------------- public
+    def push(self, imu: ImuArrays, events: Iterable[Any] = ()) -> SolutionBlock:
+        """Process a block of IMU samples and the aiding records (anything with a ``t``)."""
+        for ev in events:
+            self._pending.append((float(ev.t), self._seq, ev))
+            self._seq += 1
+        self._pending.sort(key=lambda x: (x[0], x[1]))
+        blocks: list[SolutionBlock] = []
+        i0, n = 0, imu.t.size
+        while self._pending and n and self._pending[0][0] <= imu.t[-1]:
+            t_ev, _, ev = self._pending.pop(0)
+            i1 = int(np.searchsorted(imu.t, t_ev, side="right"))
+            if i1 > i0:
+                blocks.append(self._run_imu(imu.slice(i0, i1)))
+                i0 = i1
+            self._apply(ev)
+        if i0 < n:
+            blocks.append(self._run_imu(imu.slice(i0, n)))
+        if not blocks:
+            return self._run_imu(imu)
+        return blocks[0] if len(blocks) == 1 else SolutionBlock.concat(blocks)
+
+    def flush_events(self) -> None:
+        """Apply the records still held back (end of a replay)."""
+        while self._pending:
+            self._apply(self._pending.pop(0)[2])
+
+    # ---------------------------------------------------------------- events
+    def _apply(self, ev: Any) -> None:
+        self.counters["events"] += 1
+        kind = self._aiding_of.get(type(ev))
+        handler = self._handlers.get(type(ev))
+        if handler is None or (kind is not None and kind not in self.aiding):
+            self.counters["events_unused"] += 1
+            return
+        handler(ev)
+
+    def _C_nb(self) -> Array | None:
+        if not self.mru.levelled:
+            return None
+        from .fusion.mru import _dcm
+        return _dcm(self.mru.q)
+
+    def _on_fix(self, fix: GnssFix) -> None:
+        self.nav.add_fix(fix, self._C_nb())
+        self.mru.set_position(fix.lat, fix.h)
+
+    def _on_velocity(self, v: GnssVelocity) -> None:
+        self.nav.add_velocity(v, self._C_nb(), self._last_rate_b)
+        self.mru.set_velocity(tuple(self.nav.vel_n))
+
+    def _on_course(self, c: CourseOverGround) -> None:
+        self.nav.add_course(c)
+        self.mru.add_course(c)
+        if self.nav.vel_known:
+            self.mru.set_velocity(tuple(self.nav.vel_n))
+
+    def _on_heading(self, h: Heading) -> None:
+        self.mru.add_heading(h)
+
+    def _on_speedlog(self, s: SpeedLog) -> None:
+        self.mru.add_speedlog(s)
+        self.nav.add_speedlog(s)
+
+    def _on_utc(self, u: UtcTime) -> None:
+        off = u.utc - u.t
+        if math.isfinite(self.utc_offset) and abs(off - self.utc_offset) > 0.5:
+            self.counters["utc_jumps"] += 1
+        self.utc_offset = off
+
+    # ---------------------------------------------------------------- IMU
+    def _run_imu(self, imu: ImuArrays) -> SolutionBlock:
+        mag = imu.mag if "magnetic" in self.aiding else None
+        mb = self.mru.add_imu_block(imu.t, imu.dtheta, imu.dv, imu.temperature, mag)
+        nb = self.nav.propagate(imu.t, self.mru.euler()[2] if self.mru.levelled else math.nan)
+        if not self.nav.gnss_ok(float(imu.t[-1])) and nb.quality.size and nb.quality[-1] == QUALITY_DR:
+            self.mru.set_velocity(tuple(self.nav.vel_n))
+        heave, heave_rate = self._heave(imu.t, mb.a_down)
+        n = imu.t.size
+        sig = np.tile(np.sqrt(np.diag(self.mru.attitude_covariance())), (n, 1))
+        status = [LEVELLING if not math.isfinite(r) else s for r, s in zip(mb.roll, mb.status)]
+        if n:
+            self._last_rate_b = mb.rate_b[-1]
+        block = SolutionBlock(t=imu.t, lat=nb.lat, lon=nb.lon, h=nb.h, vel_n=nb.vel_n, roll=mb.roll,
+                              pitch=mb.pitch, heading=mb.heading, heave=heave, heave_rate=heave_rate,
+                              rate_b=mb.rate_b, sigma_att=sig, sigma_h=nb.sigma_h, quality=nb.quality,
+                              status=status)
+        self._snap(block)
+        return block
+
+    def _heave(self, t: Array, a_down: Array) -> tuple[Array, Array]:
+        out_h = np.full(t.size, math.nan)
+        out_r = np.full(t.size, math.nan)
+        upd = self.heave.update
+        for i, (ti, a) in enumerate(zip(t.tolist(), a_down.tolist())):
+            if self._t_heave is not None and math.isfinite(a):
+                out_h[i], out_r[i] = upd(a, ti - self._t_heave)
+            self._t_heave = ti
+        return out_h, out_r
+
+    def _snap(self, b: SolutionBlock) -> None:
+        if b.t.size == 0:
+            return
+        s = self.snapshot
+        s.t, s.lat, s.lon, s.h = float(b.t[-1]), float(b.lat[-1]), float(b.lon[-1]), float(b.h[-1])
+        s.vel_n = tuple(b.vel_n[-1])
+        s.roll, s.pitch, s.heading = float(b.roll[-1]), float(b.pitch[-1]), float(b.heading[-1])
+        s.heave, s.heave_rate = float(b.heave[-1]), float(b.heave_rate[-1])
+        s.rate_b, s.sigma_att = tuple(b.rate_b[-1]), tuple(b.sigma_att[-1])
+        s.sigma_h, s.quality, s.status = float(b.sigma_h[-1]), int(b.quality[-1]), b.status[-1]
+        s.heading_known = self.mru.heading_known
+        s.heading_aided = self.mru.heading_known and self.mru._heading_aided()
+        s.heave_settled = bool(getattr(self.heave, "settled", False))
+        s.geoid_sep_m = self.nav.geoid_sep_m
+        s.utc = s.t + self.utc_offset
+        s.counters = {**self.counters, **self.mru.counters}
+
+
+def psxn20_quality(s: Snapshot) -> tuple[int, int, int, int]:
+    """``$PSXN,20`` flags (0 normal, 1 reduced, 2 invalid) for horizontal, height, heading, roll/pitch."""
+    if s.quality == QUALITY_NONE or not math.isfinite(s.lat):
+        horiz = 2
+    elif s.quality == QUALITY_DR:
+        horiz = 1
+    else:
+        horiz = 0
+    height = horiz
+    if s.status == LEVELLING or not math.isfinite(s.heading):
+        head, rp = 2, 2
+    else:
+        rp = 0 if s.status == NOMINAL else 1
+        head = 0 if (s.status == NOMINAL and s.heading_aided) else (1 if s.heading_known else 2)
+    return horiz, height, head, rp

@@ -1,0 +1,147 @@
+"""Replay: the daemon's processing, as fast as possible, over recorded files.
+
+Inputs are the replay formats of :mod:`seapath.io.textfiles`. GNSS position and
+velocity files and a time-tagged NMEA log may be combined; all aiding records
+are merged by time and met with the IMU samples by
+:class:`~seapath.processor.Processor`, the same object ``seapath run`` uses.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+import numpy as np
+
+from . import calfile, config as config_mod
+from .io import textfiles
+from .io.nmea_in import NmeaDecoder, NmeaGnssAssembler
+from .processor import AIDING, ImuArrays, Processor
+from .progress import Progress
+from .solution import SolutionWriter
+
+log = logging.getLogger(__name__)
+CHUNK_SAMPLES = 4000
+
+
+@dataclass
+class ReplayInputs:
+    imu: str
+    nmea: str | None = None
+    gnss: str | None = None
+    gnss_vel: str | None = None
+
+
+@dataclass
+class ReplayReport:
+    samples: int = 0
+    duration_s: float = 0.0
+    wall_s: float = 0.0
+    aiding_used: tuple[str, ...] = ()
+    aiding_notes: list[str] = field(default_factory=list)
+    nmea_counts: dict[str, int] = field(default_factory=dict)
+    counters: dict[str, int] = field(default_factory=dict)
+    alignment_time_s: float | None = None
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def realtime_factor(self) -> float:
+        return self.duration_s / self.wall_s if self.wall_s > 0 else math.inf
+
+
+def load_events(inputs: ReplayInputs) -> tuple[list[Any], dict[str, int], list[str]]:
+    """All aiding records of the inputs, sorted by time, with the NMEA decoder's counts."""
+    events: list[Any] = []
+    warnings: list[str] = []
+    counts: dict[str, int] = {}
+    if inputs.gnss:
+        pos = textfiles.read_gnss_positions(inputs.gnss)
+        events.extend(pos.fixes())
+        warnings.extend(pos.warnings)
+    if inputs.gnss_vel:
+        vel = textfiles.read_gnss_velocities(inputs.gnss_vel)
+        events.extend(vel.velocities())
+        warnings.extend(vel.warnings)
+    if inputs.nmea:
+        decoder = NmeaDecoder()
+        assembler = NmeaGnssAssembler()
+        for result in textfiles.decode_nmea_log(inputs.nmea, decoder):
+            events.extend(assembler.feed(result))
+        counts = dict(decoder.counts)
+    events.sort(key=lambda e: e.t)
+    return events, counts, warnings
+
+
+def provided_aiding(events: Iterable[Any], imu_has_mag: bool) -> set[str]:
+    from .fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading, SpeedLog
+    kinds = {GnssFix: "gnss", GnssVelocity: "gnss", CourseOverGround: "gnss", Heading: "heading",
+             SpeedLog: "speedlog"}
+    found = {kinds[type(e)] for e in events if type(e) in kinds}
+    if imu_has_mag:
+        found.add("magnetic")
+    return found
+
+
+def aiding_notes(used: set[str], requested: set[str] | None, provided: set[str]) -> list[str]:
+    """Plain words on what each aiding source does in this version (never silently ignored)."""
+    notes = []
+    if requested is not None:
+        for a in sorted(requested - provided):
+            notes.append(f"aiding '{a}' requested but the inputs provide no such data")
+    if "gnss" in used:
+        notes.append("gnss: position/velocity moved to the IMU by the lever arm, Earth/transport rate, "
+                     "initial heading from course; GNSS attitude aiding (factor-graph smoother) is not "
+                     "implemented yet")
+    if "magnetic" in used:
+        notes.append("magnetic: heading from the magnetometer (eq. 10) only with "
+                     "[aiding] magnetic_variation_deg set")
+    return notes
+
+
+def run_replay(inputs: ReplayInputs, solution_path: str | Path, cfg: config_mod.Config | None = None,
+               aiding: set[str] | None = None, lever_arm_antenna: tuple[float, float, float] | None = None,
+               progress: bool = True, on_block: Callable[[Any], None] | None = None) -> ReplayReport:
+    """Process the inputs and write the solution CSV; returns a report of what happened."""
+    cfg = cfg or config_mod.Config()
+    if lever_arm_antenna is not None:
+        cfg = replace(cfg, vessel=replace(cfg.vessel, lever_arm_imu_to_antenna_m=tuple(lever_arm_antenna)))
+    imu = textfiles.read_imu(inputs.imu, max_gap_s=cfg.imu.max_gap_s)
+    events, counts, warnings = load_events(inputs)
+    provided = provided_aiding(events, bool(np.isfinite(imu.mag).any()))
+    used = provided & (set(AIDING) if aiding is None else aiding)
+    cal_path = config_mod.calibration_path(cfg)
+    calibration = calfile.load_calibration(cal_path) if cal_path else None
+    proc = Processor(cfg, calibration, used)
+    report = ReplayReport(samples=len(imu), aiding_used=tuple(sorted(used)),
+                          aiding_notes=aiding_notes(used, aiding, provided), nmea_counts=counts,
+                          warnings=list(imu.warnings) + warnings)
+    for note in report.aiding_notes:
+        log.info(note)
+    start = time.perf_counter()
+    bar = Progress(float(len(imu)), "replay") if progress else None
+    ev_i = 0
+    with SolutionWriter(solution_path) as out:
+        for i0 in range(0, len(imu), CHUNK_SAMPLES):
+            i1 = min(i0 + CHUNK_SAMPLES, len(imu))
+            t_end = imu.t[i1 - 1]
+            j = ev_i
+            while j < len(events) and events[j].t <= t_end:
+                j += 1
+            block = proc.push(ImuArrays(imu.t[i0:i1], imu.dtheta[i0:i1], imu.dv[i0:i1],
+                                        imu.temperature[i0:i1], imu.mag[i0:i1]), events[ev_i:j])
+            ev_i = j
+            out.write(block)
+            if on_block is not None:
+                on_block(block)
+            if bar:
+                bar.update(i1)
+    if bar:
+        bar.close()
+    report.wall_s = time.perf_counter() - start
+    report.duration_s = float(imu.t[-1] - imu.t[0]) if len(imu) > 1 else 0.0
+    report.counters = proc.snapshot.counters
+    report.alignment_time_s = proc.mru.alignment_time_s
+    return report
