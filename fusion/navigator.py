@@ -60,6 +60,7 @@ class PositionTracker:
         self.sigma_fix = math.nan
         self.speedlog: SpeedLog | None = None
         self.geoid_sep_m = math.nan
+        self.nsat, self.hdop = -1, math.nan
 
     # ---------------------------------------------------------------- measurements
     def add_fix(self, fix: GnssFix, C_nb: Array | None) -> None:
@@ -72,6 +73,9 @@ class PositionTracker:
         self.anchor = (fix.t, lat, lon, fix.h + offset_n[2])
         self.t_fix = fix.t
         self.quality_fix = fix.quality
+        self.nsat, self.hdop = fix.nsat, fix.hdop
+        if math.isfinite(fix.geoid_sep):
+            self.geoid_sep_m = fix.geoid_sep
         sig = math.hypot(fix.sigma_n, fix.sigma_e)
         self.sigma_fix = sig if math.isfinite(sig) else math.nan
 

@@ -45,6 +45,7 @@ class GnssFix:
     """GNSS antenna position: lat/lon [rad], ellipsoidal height [m], 1-sigma NED [m].
 
     quality follows GGA (0 none, 1 GPS, 2 DGPS, 4 RTK fixed, 5 RTK float, ...).
+    geoid_sep is the geoid separation N [m] the receiver reported (h = altitude MSL + N).
     """
 
     t: float
@@ -57,6 +58,7 @@ class GnssFix:
     quality: int = 1
     nsat: int = -1
     hdop: float = NAN
+    geoid_sep: float = NAN
 
 
 @dataclass(frozen=True)

@@ -116,7 +116,7 @@ def _gga(f: Sequence[str], c: _Ctx) -> tuple[Record, ...]:
     nsat = integer(f, 6, "satellites")
     hdop = in_range(num(f, 7, "HDOP"), 0.0, 1e4, "HDOP")
     fix = GnssFix(t=c.t, lat=lat, lon=lon, h=num(f, 8, "altitude") + sep, quality=quality,
-                  nsat=-1 if nsat is None else nsat, hdop=hdop)
+                  nsat=-1 if nsat is None else nsat, hdop=hdop, geoid_sep=sep)
     return (fix,)
 
 

@@ -91,9 +91,15 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from .sim import dataset, scenarios
     if args.scenario not in scenarios.SCENARIOS:
         raise SeapathError(f"unknown scenario {args.scenario!r}; expected one of {', '.join(scenarios.SCENARIOS)}")
-    paths = dataset.write_dataset(args.out, args.scenario, args.duration, seed=args.seed)
-    for p in (paths.values() if isinstance(paths, dict) else paths or ()):
+    info = dataset.write_dataset(args.out, args.scenario, args.duration, seed=args.seed)
+    for p in info.files.values():
         print(p)
+    scn = scenarios.override(args.scenario, seed=args.seed)
+    lever = ",".join(f"{x:g}" for x in scn.lever_imu_to_antenna_b)
+    out = info.out_dir
+    print(f"wrote {info.n_imu} IMU samples, {info.n_gnss} GNSS fixes, {info.n_nmea} NMEA sentences; replay with:\n"
+          f"  seapath replay --imu {out / 'imu.txt'} --nmea {out / 'nmea.txt'} --lever-arm-antenna {lever} "
+          f"--solution {out / 'solution.csv'}", file=sys.stderr)
     return 0
 
 
@@ -133,9 +139,23 @@ def _cmd_check_config(args: argparse.Namespace) -> int:
 COMMANDS = {"run": _cmd_run, "simulate": _cmd_simulate, "replay": _cmd_replay, "check-config": _cmd_check_config}
 
 
+def _join_negative_vectors(argv: list[str]) -> list[str]:
+    """``--lever-arm-antenna -10,2,-15`` would read as an option to argparse: join it with '='."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        if argv[i] == "--lever-arm-antenna" and i + 1 < len(argv) and argv[i + 1].startswith("-"):
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_negative_vectors(list(sys.argv[1:] if argv is None else argv)))
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, stream=sys.stderr,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     try:

@@ -93,6 +93,8 @@ class Snapshot:
     heading_known: bool = False
     heave_settled: bool = False
     geoid_sep_m: float = math.nan
+    nsat: int = -1
+    hdop: float = math.nan
     utc: float = math.nan
     counters: dict = field(default_factory=dict)
 
@@ -244,6 +246,7 @@ class Processor:
         s.heading_aided = self.mru.heading_known and self.mru._heading_aided()
         s.heave_settled = bool(getattr(self.heave, "settled", False))
         s.geoid_sep_m = self.nav.geoid_sep_m
+        s.nsat, s.hdop = self.nav.nsat, self.nav.hdop
         s.utc = s.t + self.utc_offset
         s.counters = {**self.counters, **self.mru.counters}
 

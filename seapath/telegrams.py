@@ -23,7 +23,8 @@ def _gga(s: Snapshot, talker: str) -> str:
         return nmea.encode_gga(s.utc, math.nan, math.nan, math.nan, math.nan, 0, 0, math.nan, talker=talker)
     n = s.geoid_sep_m
     alt = s.h - n if math.isfinite(n) else s.h
-    return nmea.encode_gga(s.utc, s.lat, s.lon, alt, n, s.quality, 12, 0.8, talker=talker)
+    nsat = s.nsat if s.nsat >= 0 else 0
+    return nmea.encode_gga(s.utc, s.lat, s.lon, alt, n, s.quality, nsat, s.hdop, talker=talker)
 
 
 def _sog_cog(s: Snapshot) -> tuple[float, float]:
@@ -64,12 +65,9 @@ def _ths(s: Snapshot, talker: str) -> str:
 
 
 def _rot(s: Snapshot, talker: str) -> str:
-    r = s.rate_b
-    if not all(map(math.isfinite, r)) or not math.isfinite(s.roll):
+    if not all(map(math.isfinite, s.rate_b)) or not math.isfinite(s.roll):
         return nmea.encode_rot(math.nan, valid=False, talker=talker)
-    # rate of turn about the vertical: psi_dot = (sin(roll) q + cos(roll) r) / cos(pitch)
-    psi_dot = (math.sin(s.roll) * r[1] + math.cos(s.roll) * r[2]) / math.cos(s.pitch)
-    return nmea.encode_rot(psi_dot, valid=True, talker=talker)
+    return nmea.encode_rot(euler_rates(s.roll, s.pitch, s.rate_b)[2], valid=True, talker=talker)
 
 
 def _zda(s: Snapshot, talker: str) -> str:
@@ -84,9 +82,20 @@ def _psxn23(s: Snapshot, talker: str) -> str:
     return nmea.encode_psxn23(s.roll, s.pitch, s.heading, s.heave)
 
 
+def euler_rates(roll: float, pitch: float, rate_b: tuple) -> tuple[float, float, float]:
+    """Roll, pitch and heading rates [rad/s] from the body rate (ZYX Euler kinematics)."""
+    p, q, r = rate_b
+    sr, cr = math.sin(roll), math.cos(roll)
+    droll = p + (q * sr + r * cr) * math.tan(pitch)
+    dpitch = q * cr - r * sr
+    dheading = (q * sr + r * cr) / math.cos(pitch)
+    return droll, dpitch, dheading
+
+
 def _psxn24(s: Snapshot, talker: str) -> str:
-    r = s.rate_b
-    return nmea.encode_psxn24(r[0], r[1], r[2], s.heave_rate)
+    if not (math.isfinite(s.roll) and all(map(math.isfinite, s.rate_b))):
+        return nmea.encode_psxn24(math.nan, math.nan, math.nan, s.heave_rate)
+    return nmea.encode_psxn24(*euler_rates(s.roll, s.pitch, s.rate_b), s.heave_rate)
 
 
 TELEGRAMS: dict[str, Callable[[Snapshot, str], str]] = {
