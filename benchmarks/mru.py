@@ -1,0 +1,129 @@
+"""MRU attitude benchmark (issue: MRU core), without GNSS.
+
+Runs the simulator's scenarios with the factory-calibrated MEMS grade through
+the same Processor as ``seapath run``, aided only by a heading device and the
+speed log, and scores roll, pitch and heading against truth after the first
+``--settle`` seconds. Prints a table and writes ``benchmarks/results/mru.json``.
+
+    python -m benchmarks.mru [--seeds 3] [--duration 600] [--settle 120]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.common import maxabs, rms, run_scenario
+from seapath.fusion.mru import Mru, MruConfig
+from seapath.sim.scenarios import override
+from seapath.sim.simulator import LiveSimulator
+
+RESULTS = Path(__file__).resolve().parent / "results"
+CASES = [
+    # name, scenario, aiding, target roll/pitch RMS [deg]
+    ("transit, heading + speed log", "transit", {"heading", "speedlog"}, 0.1),
+    ("dp, heading + speed log", "dp", {"heading", "speedlog"}, 0.1),
+    ("circle, heading + speed log", "circle", {"heading", "speedlog"}, 0.2),
+    ("circle, heading, NO speed log", "circle", {"heading"}, None),
+    ("fastcraft, heading + speed log", "fastcraft", {"heading", "speedlog"}, None),
+]
+
+
+def accuracy(seeds: int, duration: float, settle: float) -> list[dict]:
+    rows = []
+    for name, scn, aiding, target in CASES:
+        per_seed = []
+        for seed in range(1, seeds + 1):
+            r = run_scenario(scn, duration, aiding, seed=seed)
+            e = r.errors_deg()
+            m = r.solution.t >= r.solution.t[0] + settle
+            per_seed.append({
+                "seed": seed, "roll_rms": rms(e["roll"][m]), "pitch_rms": rms(e["pitch"][m]),
+                "heading_rms": rms(e["heading"][m]), "roll_max": maxabs(e["roll"][m]),
+                "pitch_max": maxabs(e["pitch"][m]), "alignment_s": r.processor.mru.alignment_time_s,
+                "us_per_sample": r.wall_s / r.solution.t.size * 1e6, "samples": int(r.solution.t.size)})
+        worst = {k: max(s[k] for s in per_seed) for k in ("roll_rms", "pitch_rms", "heading_rms", "roll_max",
+                                                          "pitch_max")}
+        rows.append({"case": name, "scenario": scn, "aiding": sorted(aiding), "target_rms_deg": target,
+                     "worst_over_seeds": worst, "seeds": per_seed,
+                     "pass": None if target is None else bool(max(worst["roll_rms"], worst["pitch_rms"]) <= target)})
+    return rows
+
+
+def coning(duration: float = 120.0) -> dict:
+    """Ideal sensors, 10 Hz 0.002 rad machinery coning: attitude error after 2 minutes."""
+    out = {}
+    for label, lever in (("IMU at the CG", (0.0, 0.0, 0.0)),
+                         ("IMU 5.9 m from the CG, lever arm configured", None)):
+        scn = override("coning") if lever is None else override("coning", lever_cg_to_imu_b=lever)
+        r = run_scenario(scn, duration + 1.0, set())
+        e = r.errors_deg()
+        t = r.solution.t
+        i0 = int(np.argmax(np.isfinite(r.solution.roll)))
+        i = int(np.searchsorted(t, t[0] + duration))
+        out[label] = {"roll_deg": float(e["roll"][i]), "pitch_deg": float(e["pitch"][i]),
+                      "heading_drift_deg": float(e["heading"][i] - e["heading"][i0]),
+                      "pass": max(abs(e["roll"][i]), abs(e["pitch"][i]), abs(e["heading"][i] - e["heading"][i0]))
+                      <= 0.002}
+        out[label]["pass"] = bool(out[label]["pass"])
+    return out
+
+
+def core_cost(seconds: float = 120.0) -> dict:
+    """Cost of the MRU core alone (Mru.add_imu_block) per sample, and the real-time factor."""
+    sim = LiveSimulator("transit", seed=1)
+    b = sim.next_block(seconds)
+    mru = Mru(MruConfig(latitude_rad=math.radians(63.44), lever_imu_to_cg_b=(-5.0, -1.0, 3.0)))
+    t0 = time.perf_counter()
+    for k in range(0, b.t.size, 200):
+        mru.add_imu_block(b.t[k:k + 200], b.dtheta[k:k + 200], b.dv[k:k + 200], b.temperature[k:k + 200])
+    wall = time.perf_counter() - t0
+    us = wall / b.t.size * 1e6
+    return {"us_per_sample": us, "realtime_factor_at_200hz": 1e6 / (us * 200.0), "samples": int(b.t.size)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--duration", type=float, default=600.0)
+    ap.add_argument("--settle", type=float, default=120.0)
+    a = ap.parse_args()
+    started = time.time()
+    rows = accuracy(a.seeds, a.duration, a.settle)
+    con = coning()
+    cost = core_cost()
+    print(f"MRU benchmark, no GNSS: {a.seeds} seeds x {a.duration:.0f} s, errors after {a.settle:.0f} s "
+          "(worst seed), degrees")
+    print(f"{'case':34s} {'roll RMS':>9s} {'pitch RMS':>9s} {'hdg RMS':>8s} {'roll max':>9s} {'pitch max':>9s}"
+          f" {'align s':>8s} {'target':>7s} {'pass':>5s}")
+    for r in rows:
+        w = r["worst_over_seeds"]
+        al = max((s["alignment_s"] or math.inf) for s in r["seeds"])
+        tgt = "-" if r["target_rms_deg"] is None else f"{r['target_rms_deg']:.2f}"
+        ok = "-" if r["pass"] is None else ("yes" if r["pass"] else "NO")
+        print(f"{r['case']:34s} {w['roll_rms']:9.3f} {w['pitch_rms']:9.3f} {w['heading_rms']:8.3f} "
+              f"{w['roll_max']:9.3f} {w['pitch_max']:9.3f} {al:8.0f} {tgt:>7s} {ok:>5s}")
+    for label, c in con.items():
+        print(f"coning 10 Hz 0.002 rad, ideal sensors, {label}: after 120 s roll {c['roll_deg']:.1e}, "
+              f"pitch {c['pitch_deg']:.1e}, heading drift {c['heading_drift_deg']:.1e} deg "
+              f"(target 2e-3: {'yes' if c['pass'] else 'NO'})")
+    full_us = float(np.mean([s["us_per_sample"] for r in rows for s in r["seeds"]]))
+    print(f"MRU core alone: {cost['us_per_sample']:.1f} us/sample ({cost['realtime_factor_at_200hz']:.0f}x real "
+          f"time at 200 Hz); full processor (core + heave + position): {full_us:.1f} us/sample "
+          f"({1e6 / (full_us * 200):.0f}x)")
+    RESULTS.mkdir(exist_ok=True)
+    out = {"benchmark": "mru", "command": "python -m benchmarks.mru", "args": vars(a), "cases": rows,
+           "coning": con, "core_cost": cost, "processor_us_per_sample": full_us,
+           "machine": {"python": platform.python_version(), "cpu_count": __import__("os").cpu_count()},
+           "wall_s": time.time() - started}
+    (RESULTS / "mru.json").write_text(json.dumps(out, indent=2) + "\n")
+    print(f"wrote {RESULTS / 'mru.json'} in {out['wall_s']:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
