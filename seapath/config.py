@@ -79,9 +79,9 @@ class AidingSection:
 
 @dataclass(frozen=True)
 class HeaveSection:
-    period_s: float = _key(18.0, 2.0, 100.0, doc="high-pass cut-off period")
-    damping: float = _key(0.7, 0.1, 2.0)
-    auto: bool = _key(False, doc="adapt the period to the dominant wave period")
+    period_s: float = _key(18.0, 2.0, 60.0, doc="longest wave period held to 5 %; the cut-off is 3.87 times it")
+    damping: float = _key(0.9, 0.6, 1.2, doc="damping of the three filter sections")
+    auto: bool = _key(False, doc="adapt the period to the dominant (long) wave period")
 
 
 @dataclass(frozen=True)
