@@ -9,6 +9,7 @@ up to its time, and keeps records newer than the block for the next call.
 """
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 from typing import Any, Iterable
@@ -23,6 +24,7 @@ from .fusion.navigator import QUALITY_DR, QUALITY_NONE, PositionTracker
 from .fusion.strapdown import rotate
 from .fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading, SpeedLog, UtcTime
 
+log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
 AIDING = ("gnss", "heading", "speedlog", "magnetic")
 LEVELLING = "LEVELLING"
@@ -241,6 +243,8 @@ class Processor:
         s.roll, s.pitch, s.heading = float(b.roll[-1]), float(b.pitch[-1]), float(b.heading[-1])
         s.heave, s.heave_rate = float(b.heave[-1]), float(b.heave_rate[-1])
         s.rate_b, s.sigma_att = tuple(b.rate_b[-1]), tuple(b.sigma_att[-1])
+        if b.status[-1] != s.status:
+            self._log_transition(s.status, b.status[-1], float(b.t[-1]))
         s.sigma_h, s.quality, s.status = float(b.sigma_h[-1]), int(b.quality[-1]), b.status[-1]
         s.heading_known = self.mru.heading_known
         s.heading_aided = self.mru.heading_known and self.mru._heading_aided()
@@ -249,6 +253,13 @@ class Processor:
         s.nsat, s.hdop = self.nav.nsat, self.nav.hdop
         s.utc = s.t + self.utc_offset
         s.counters = {**self.counters, **self.mru.counters}
+
+
+    def _log_transition(self, old: str, new: str, t: float) -> None:
+        took = self.mru.alignment_time_s if new == NOMINAL else None
+        sig = np.degrees(np.sqrt(np.diag(self.mru.attitude_covariance())))
+        log.info("attitude %s -> %s at t=%.2f s%s (1-sigma roll/pitch/heading %.3f/%.3f/%.3f deg)", old, new, t,
+                 f"; alignment took {took:.1f} s" if took is not None else "", *sig)
 
 
 def psxn20_quality(s: Snapshot) -> tuple[int, int, int, int]:

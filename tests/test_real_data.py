@@ -1,0 +1,74 @@
+"""Replay of a real recording: car, 100 Hz low-cost MEMS IMU, 4 Hz RTK GNSS (shared/datasets/gnss_imu_drive).
+
+Provenance and licence: ../shared/datasets/gnss_imu_drive/README.md (rtklibexplorer/GNSS_IMU, BSD-3).
+The rate is taken from the data (100 Hz, not 200 Hz). There is no attitude reference;
+the README's levelling of the first static block (roll -1.75 deg, pitch -6.68 deg: the
+mounting tilt) and the RTK fixes are the references.
+"""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from seapath.io import textfiles
+from seapath.replay import ReplayInputs, run_replay
+from seapath.solution import read_solution
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "gnss_imu_drive"
+pytestmark = pytest.mark.skipif(not (DATA / "imu.txt").exists(), reason=f"dataset not found at {DATA}")
+LEVER = (0.0, -0.05, 0.0)
+
+
+@pytest.fixture(scope="module")
+def replayed(tmp_path_factory):
+    out = tmp_path_factory.mktemp("drive") / "solution.csv"
+    rep = run_replay(ReplayInputs(str(DATA / "imu.txt"), gnss=str(DATA / "gnss.txt"),
+                                  gnss_vel=str(DATA / "gnss_vel.txt")), out, lever_arm_antenna=LEVER, progress=False)
+    return rep, read_solution(out)
+
+
+def test_real_replay_runs_at_the_data_rate(replayed):
+    rep, sol = replayed
+    assert rep.samples == 54857 and len(sol["t"]) == rep.samples
+    assert rep.aiding_used == ("gnss",)
+    dt = np.median(np.diff(sol["t"]))
+    assert dt == pytest.approx(0.01, abs=1e-4)
+
+
+def test_levelling_on_real_data_finds_the_mounting_tilt(replayed):
+    _, sol = replayed
+    t0 = sol["t"][0]
+    static = (sol["t"] > t0 + 12) & (sol["t"] < t0 + 18)       # car still stands; levelled after 10 s
+    assert np.nanmean(sol["roll"][static]) == pytest.approx(-1.75, abs=0.3)
+    assert np.nanmean(sol["pitch"][static]) == pytest.approx(-6.68, abs=0.3)
+
+
+def test_position_follows_rtk_at_the_fix_epochs(replayed):
+    _, sol = replayed
+    gnss = textfiles.read_gnss_positions(DATA / "gnss.txt")
+    idx = np.searchsorted(sol["t"], gnss.t)
+    ok = (idx < len(sol["t"])) & (np.abs(sol["t"][np.minimum(idx, len(sol["t"]) - 1)] - gnss.t) < 0.006)
+    lat = np.radians(sol["lat"][idx[ok]])
+    dn = (lat - gnss.lat[ok]) * 6.37e6
+    assert np.nanmax(np.abs(dn)) < 0.15        # 5 cm lever arm and <= 1 sample of motion at the fix epoch
+
+
+def test_withheld_gnss_while_moving_is_dead_reckoning_then_recovers(tmp_path):
+    lines = (DATA / "gnss.txt").read_text().splitlines()
+    t_gap = (243500.0, 243530.0)                  # 30 s while driving
+    keep = [l for l in lines if l.startswith("#") or not (t_gap[0] <= float(l.split()[0]) < t_gap[1])]
+    gappy = tmp_path / "gnss_gap.txt"
+    gappy.write_text("\n".join(keep) + "\n")
+    vel = [l for l in (DATA / "gnss_vel.txt").read_text().splitlines()
+           if l.startswith("#") or not (t_gap[0] <= float(l.split()[0]) < t_gap[1])]
+    gappy_vel = tmp_path / "vel_gap.txt"
+    gappy_vel.write_text("\n".join(vel) + "\n")
+    out = tmp_path / "s.csv"
+    run_replay(ReplayInputs(str(DATA / "imu.txt"), gnss=str(gappy), gnss_vel=str(gappy_vel)), out,
+               lever_arm_antenna=LEVER, progress=False)
+    sol = read_solution(out)
+    inside = (sol["t"] > t_gap[0] + 5) & (sol["t"] < t_gap[1])
+    after = (sol["t"] > t_gap[1] + 1) & (sol["t"] < t_gap[1] + 5)
+    assert set(sol["quality"][inside]) == {6.0}          # GGA 6: estimated (dead reckoning)
+    assert set(sol["quality"][after]) == {1.0}
+    assert np.all(np.isfinite(sol["lat"][inside]))
