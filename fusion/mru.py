@@ -107,6 +107,8 @@ class MruBlock:
     f_n: Array            # (N, 3) specific force at the IMU in n [m/s^2]
     a_down: Array         # (N,) vertical kinematic acceleration at the IMU, + down [m/s^2]
     status: list[str]
+    dtheta_b: Array | None = None   # (N, 3) a-priori compensated increments (eq. 2), before run-time bias
+    dv_b: Array | None = None
 
 
 class _SpeedLogState:
@@ -141,6 +143,8 @@ class Mru:
         self.t_prev: float | None = None
         self.q: Quat = (1.0, 0.0, 0.0, 0.0)
         self.bias_b = [0.0, 0.0, 0.0]
+        self.accel_bias_b = (0.0, 0.0, 0.0)     # from the GNSS smoother (the paper's "acceleration bias")
+        self.external_until = -math.inf        # own tilt/heading measurements suspended until then
         self.kf = GyroErrorKf(GyroKfNoise(cfg.gyro_arw_rad_sqrt_s, cfg.gyro_bias_rw_rad_s_sqrt_s),
                               cfg.tilt_sigma0_rad, math.pi, cfg.gyro_bias_sigma0_rad_s)
         self.heading_known = False
@@ -238,7 +242,9 @@ class Mru:
         dth_l, dv_l, t_l = dth.tolist(), dv.tolist(), t.tolist()
         for i in range(n):
             self._step(t_l[i], dth_l[i], dv_l[i], None if mag_b is None else mag_b[i], out)
-        return out.build(t)
+        block = out.build(t)
+        block.dtheta_b, block.dv_b = dth, dv
+        return block
 
     def _step(self, t: float, dth: list[float], dv: list[float], mag: list[float] | None,
               out: "_BlockBuilder") -> None:
@@ -265,7 +271,8 @@ class Mru:
             return
         b = self.bias_b
         dth_c: Vec = (dth[0] - b[0] * dt, dth[1] - b[1] * dt, dth[2] - b[2] * dt)
-        dv_t: Vec = (dv[0], dv[1], dv[2])
+        ba = self.accel_bias_b
+        dv_t: Vec = (dv[0] - ba[0] * dt, dv[1] - ba[1] * dt, dv[2] - ba[2] * dt)
         phi = coning_rotation(dth_c, self._dtheta_prev, self._dtheta_prev2)
         dv_b = sculling_dv(dth_c, dv_t, self._dtheta_prev, self._dv_prev)
         dv_n = rotate(self.q, dv_b)
@@ -366,8 +373,11 @@ class Mru:
         z_tilt = np.array([-fE / self._g, fN / self._g])              # eq. (9), derived signs
         C = _dcm(self.q)
         self.kf.predict(T, C)
-        self._update_tilt(z_tilt, T)
-        self._update_heading()
+        if t > self.external_until:
+            self._update_tilt(z_tilt, T)
+            self._update_heading()
+        else:
+            self._heading_sum, self._heading_n = 0.0, 0
         eps, db = self.kf.take_correction()
         self.q = qnormalize(qmul(exp_series((eps[0], eps[1], eps[2])), self.q))
         self.bias_b = [self.bias_b[i] + db[i] for i in range(3)]
@@ -419,6 +429,32 @@ class Mru:
     def _heading_aided(self) -> bool:
         return self._last_heading_meas is not None or (
             self.cfg.use_magnetometer and math.isfinite(self.cfg.magnetic_variation_rad))
+
+    def apply_external_attitude(self, eps_n: Array, cov_n: Array, gyro_bias_b: Array, accel_bias_b: Array,
+                                t: float, hold_s: float = 2.0) -> None:
+        """Attitude error measured by the GNSS smoother (the Seapath extension of block 11).
+
+        ``eps_n`` is the rotation carrying this core's attitude at the smoother's epoch
+        onto the smoother's. The smoother's estimate already contains everything this
+        core knows and more, and successive estimates are strongly correlated, so they
+        are not fused as independent measurements: the core takes the smoother's
+        attitude, its covariance ``cov_n`` (block 12 is reset to it) and its gyro and
+        accelerometer biases, and pauses its own gravity and heading measurements for
+        ``hold_s``. When the smoother falls silent, block 12 carries on from there.
+        """
+        if not self._levelled or not np.all(np.isfinite(eps_n)):
+            return
+        self.q = qnormalize(qmul(exp_series((float(eps_n[0]), float(eps_n[1]), float(eps_n[2]))), self.q))
+        P = np.zeros((6, 6))
+        P[0:3, 0:3] = 0.5 * (cov_n + cov_n.T) + np.eye(3) * (0.001 * DEG) ** 2
+        P[3:6, 3:6] = np.eye(3) * (0.001 * DEG) ** 2
+        self.kf.P = P
+        self.kf.x[:] = 0.0
+        self.bias_b = [float(x) for x in gyro_bias_b]
+        self.accel_bias_b = (float(accel_bias_b[0]), float(accel_bias_b[1]), float(accel_bias_b[2]))
+        self.external_until = t + hold_s
+        self.heading_known = True
+        self.counters["external_updates"] = self.counters.get("external_updates", 0) + 1
 
     # ------------------------------------------------------------------ alignment
     def _level(self, dt: float, f_n: Vec, w_b: Vec) -> None:

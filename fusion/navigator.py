@@ -61,10 +61,28 @@ class PositionTracker:
         self.speedlog: SpeedLog | None = None
         self.geoid_sep_m = math.nan
         self.nsat, self.hdop = -1, math.nan
+        self.t_external = -math.inf
 
     # ---------------------------------------------------------------- measurements
+    def set_state(self, t: float, lat: float, lon: float, h: float, vel_n: Array, sigma_h: float) -> None:
+        """Position and velocity at the IMU from an estimator (the GNSS smoother); GNSS fixes
+        then only keep the quality and age bookkeeping."""
+        self.anchor = (t, lat, lon, h)
+        self.vel_n = np.asarray(vel_n, dtype=float)
+        self.vel_known = True
+        self.t_vel = t
+        self.t_external = t
+        if math.isfinite(sigma_h):
+            self.sigma_fix = sigma_h
+
     def add_fix(self, fix: GnssFix, C_nb: Array | None) -> None:
         if not (math.isfinite(fix.lat) and math.isfinite(fix.lon) and math.isfinite(fix.h)) or fix.quality == 0:
+            return
+        if fix.t - self.t_external < self.gnss_timeout_s:
+            self.t_fix, self.quality_fix = fix.t, fix.quality
+            self.nsat, self.hdop = fix.nsat, fix.hdop
+            if math.isfinite(fix.geoid_sep):
+                self.geoid_sep_m = fix.geoid_sep
             return
         offset_n = C_nb @ self.lever if C_nb is not None else np.zeros(3)
         rm, rn = earth.radii(fix.lat)
@@ -80,7 +98,7 @@ class PositionTracker:
         self.sigma_fix = sig if math.isfinite(sig) else math.nan
 
     def add_velocity(self, v: GnssVelocity, C_nb: Array | None, rate_b: Array | None) -> None:
-        if not np.all(np.isfinite(v.vel_n)):
+        if not np.all(np.isfinite(v.vel_n)) or v.t - self.t_external < self.gnss_timeout_s:
             return
         vel = np.array(v.vel_n)
         if C_nb is not None and rate_b is not None and np.all(np.isfinite(rate_b)):
@@ -88,6 +106,8 @@ class PositionTracker:
         self._set_velocity(v.t, vel)
 
     def add_course(self, c: CourseOverGround) -> None:
+        if c.t - self.t_external < self.gnss_timeout_s:
+            return
         if c.t - self.t_vel < 1.5 * self.gnss_timeout_s and self._velocity_from_gnss:
             return            # a true GNSS velocity is present; COG/SOG would only add noise
         if math.isfinite(c.speed) and math.isfinite(c.course):
@@ -140,7 +160,7 @@ class PositionTracker:
         if self.anchor is None or n == 0:
             nan = np.full(n, math.nan)
             return NavBlock(nan, nan.copy(), nan.copy(), np.full((n, 3), math.nan), np.zeros(n, int), nan.copy())
-        age = t[-1] - self.t_fix
+        age = t[-1] - max(self.t_fix, self.t_external)
         if age > self.gnss_timeout_s:
             v_dr = self.dead_reckoning_velocity(heading_now)
             if v_dr is not None and np.any(v_dr != self.vel_n):

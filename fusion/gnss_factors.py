@@ -1,0 +1,90 @@
+"""Custom gtsam factors of the GNSS smoother, with analytic Jacobians.
+
+gtsam 4.3 has no GNSS velocity factor and no heading factor for ``Pose3``; both
+are ``CustomFactor`` callbacks. The Pose3 tangent is ``[dtheta, dt]`` with right
+perturbation ``R' = R Exp(dtheta)``, so ``d(R u)/d dtheta = -R [u x]``.
+
+* GNSS velocity at the antenna (lever arm ``L`` from IMU to antenna, body frame)::
+
+      e = v + R (w_b x L) - z_vel          (w_b: bias-corrected gyro rate, fixed per epoch)
+
+  H_pose = [-R [u x], 0] with ``u = w_b x L``; H_vel = I.
+
+* External true heading (dual-antenna GNSS, gyrocompass)::
+
+      e = wrap(atan2(R10, R00) - psi)
+
+  With ``x = R00, y = R10``: R'00 = R00 + R01 dz - R02 dy and R'10 = R10 + R11 dz - R12 dy,
+  so d(yaw)/d dtheta = [0, y R02 - x R12, x R11 - y R01] / (x^2 + y^2).
+
+Both are pinned against numerical derivatives in ``tests/test_gnss_factors.py``.
+"""
+from __future__ import annotations
+
+import math
+
+import gtsam
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+
+def _skew(v: Array) -> Array:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def velocity_error(R: Array, v: Array, u_b: Array, z: Array, rows: int = 3) -> tuple[Array, Array, Array]:
+    """Error and Jacobians (pose rows x 6, velocity rows x 3) of the lever-arm velocity factor.
+
+    ``rows = 2`` uses the horizontal components only (course and speed over ground
+    from RMC/VTG carry no vertical velocity).
+    """
+    e = (v + R @ u_b - z[:3])[:rows]
+    H_pose = np.zeros((rows, 6))
+    H_pose[:, :3] = (-R @ _skew(u_b))[:rows]
+    return e, H_pose, np.eye(3)[:rows]
+
+
+def heading_error(R: Array, psi: float) -> tuple[Array, Array]:
+    """Error (1,) and Jacobian (1x6) of the heading factor."""
+    x, y = R[0, 0], R[1, 0]
+    e = math.atan2(y, x) - psi
+    e = (e + math.pi) % (2.0 * math.pi) - math.pi
+    d = x * x + y * y
+    H = np.zeros((1, 6))
+    H[0, 1] = (y * R[0, 2] - x * R[1, 2]) / d
+    H[0, 2] = (x * R[1, 1] - y * R[0, 1]) / d
+    return np.array([e]), H
+
+
+def velocity_factor(x_key: int, v_key: int, z_vel_n: Array, u_b: Array,
+                    model: gtsam.noiseModel.Base) -> gtsam.CustomFactor:
+    """GNSS velocity of the antenna: ``v + R (w x L) = z`` (model dimension 3, or 2 for horizontal)."""
+    z = np.asarray(z_vel_n, dtype=float).copy()
+    u = np.asarray(u_b, dtype=float).copy()
+    rows = model.dim()
+
+    def err(this: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> Array:
+        R = values.atPose3(x_key).rotation().matrix()
+        v = values.atVector(v_key)
+        e, Hp, Hv = velocity_error(R, v, u, z, rows)
+        if H is not None:
+            H[0] = Hp
+            H[1] = Hv
+        return e
+
+    return gtsam.CustomFactor(model, [x_key, v_key], err)
+
+
+def heading_factor(x_key: int, heading_rad: float, model: gtsam.noiseModel.Base) -> gtsam.CustomFactor:
+    """External true heading of the body x axis in the smoother frame."""
+    psi = float(heading_rad)
+
+    def err(this: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> Array:
+        e, Hp = heading_error(values.atPose3(x_key).rotation().matrix(), psi)
+        if H is not None:
+            H[0] = Hp
+        return e
+
+    return gtsam.CustomFactor(model, [x_key], err)

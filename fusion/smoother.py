@@ -1,0 +1,453 @@
+"""GNSS/INS fixed-lag smoother on gtsam: the Seapath extension of the seed paper.
+
+Problem: the MRU's gravity erection cannot tell a tilt from a long manoeuvre
+acceleration (section 7(b)), and MEMS gyros cannot find north. The paper's last
+paragraph proposes GNSS position and velocity combined with the MRU's
+navigation-frame acceleration, "the estimated vehicle acceleration bias will now
+represent the attitude error in the MRU". This module is that estimator as a
+factor graph: states at GNSS epochs, IMU preintegration between them, GNSS
+position and velocity at the antenna through the lever arm, external heading,
+robust noise, in an ``IncrementalFixedLagSmoother``. Its attitude, gyro and
+accelerometer bias estimates are fed back to the MRU core by the processor.
+
+Frame: ``n0`` is Earth-fixed Cartesian with NED axes at the first fix (the
+antenna's). It does not rotate with the vessel's position, so each state
+interval gets the plumb-line gravity of its own position expressed in ``n0``
+(6 km of travel would otherwise tilt gravity by 0.05 deg, more than the
+roll/pitch budget). Earth rate enters as the Coriolis term of the
+preintegration; attitude is returned in the local NED frame of the state's
+position: ``C_nb = C_n,n0 C_n0,b``.
+
+Inputs (push): ``add_imu`` with the MRU's a-priori compensated increments (body
+frame, before run-time bias correction), ``add_fix``, ``add_velocity``,
+``add_heading``. A state is made at each GNSS epoch (or after
+``max_state_interval_s`` without GNSS, so outages coast on the IMU and the last
+bias estimates), at the last IMU sample at or before the epoch; measurements
+are moved to that instant with the velocity (at most one IMU interval).
+Outliers: each fix, velocity and heading is gated on its normalised innovation
+against the IMU prediction and rejected (counted) beyond ``gate_sigma``; what
+passes goes in with a Huber kernel. Pitfalls of gtsam 4.3 from Python that this
+code avoids are numbered P1-P14 in ``shared/GTSAM_NOTES.md``.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import B, V, X
+from numpy.typing import NDArray
+
+from . import earth
+from .gnss_factors import heading_factor, velocity_factor
+from .types import GnssFix, GnssVelocity, Heading
+
+Array = NDArray[np.float64]
+DEG = math.pi / 180.0
+
+
+@dataclass(frozen=True)
+class SmootherConfig:
+    """Noise densities are continuous-time (per sqrt(s)); sigmas are 1-sigma."""
+
+    lever_imu_to_antenna_b: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    lag_s: float = 10.0
+    gyro_noise_rad_sqrt_s: float = 0.15 * DEG / 60.0 * 1.5
+    accel_noise_mps_sqrt_s: float = 0.05 / 60.0 * 1.5
+    gyro_bias_rw_rad_s_sqrt_s: float = 0.003 * DEG / math.sqrt(300.0)
+    accel_bias_rw_mps2_sqrt_s: float = 0.05e-3 * 9.81 / math.sqrt(300.0)
+    integration_sigma: float = 1e-3                  # P1: covariance >= 1e-6 keeps ImuFactor determinate
+    prior_tilt_rad: float = 2.0 * DEG
+    prior_velocity_mps: float = 1.0
+    prior_accel_bias_mps2: float = 0.5e-3 * 9.81       # the factory residual (P13: tilt and bias trade off)
+    prior_gyro_bias_rad_s: float = 0.02 * DEG
+    max_state_interval_s: float = 1.0
+    gate_sigma: float = 6.0
+    huber_k: float = 2.0
+    position_correlation_s: float = 60.0              # GNSS position error correlation time
+    position_sigma_default_m: float = 1.0
+    position_sigma_floor_m: float = 0.02
+    velocity_sigma_default_mps: float = 0.05          # typical Doppler velocity of a code receiver (RMC/VTG carry none)
+    velocity_sigma_floor_mps: float = 0.02
+    heading_sigma_default_rad: float = 0.1 * DEG
+    heading_sigma_floor_rad: float = 0.01 * DEG
+    covariance_every: int = 5                         # marginal covariance every n-th state (cost, P6)
+
+
+@dataclass(frozen=True)
+class SmootherEstimate:
+    """One state: online (just updated) or lagged (about to leave the window)."""
+
+    t: float
+    lat: float
+    lon: float
+    h: float
+    C_nb: Array                 # attitude in local NED at (lat, lon)
+    vel_n: Array                # local NED
+    accel_bias_b: Array
+    gyro_bias_b: Array
+    cov_att_n: Array | None     # 3x3 attitude covariance in local NED [rad^2] (None if not computed)
+    cov_pos_n: Array | None
+    lagged: bool = False
+
+
+@dataclass
+class _Epoch:
+    t: float
+    fix: GnssFix | None = None
+    vel: GnssVelocity | None = None
+    headings: list[Heading] = field(default_factory=list)
+
+
+class GnssSmoother:
+    """Push-based fixed-lag smoother; see the module docstring."""
+
+    def __init__(self, cfg: SmootherConfig) -> None:
+        self.cfg = cfg
+        self.lever = np.asarray(cfg.lever_imu_to_antenna_b, dtype=float)
+        self.origin: tuple[float, float, float] | None = None
+        self.k = -1
+        self.t_state = -math.inf
+        self.t_imu = -math.inf
+        self.w_b = np.zeros(3)
+        self.pim: gtsam.PreintegratedImuMeasurements | None = None
+        self.bias = gtsam.imuBias.ConstantBias()
+        self.nav: gtsam.NavState | None = None
+        self.pending: _Epoch | None = None
+        self.times: dict[int, float] = {}
+        self.update_ms: list[float] = []
+        self.last_fix_t = -math.inf
+        self.counters = {"fixes": 0, "fixes_rejected": 0, "velocities": 0, "velocities_rejected": 0,
+                         "headings": 0, "headings_rejected": 0, "states": 0, "coast_states": 0,
+                         "smoother_errors": 0}
+        self._initial_attitude: tuple[Array, float, float] | None = None   # (C_nb, sigma tilt, sigma heading)
+        self._smoother = self._new_smoother()
+        self._lagged: SmootherEstimate | None = None
+        self.last_error = ""
+        self._last_fix_epoch = -math.inf
+
+    # ------------------------------------------------------------------ set-up
+    def _new_smoother(self) -> gtsam.IncrementalFixedLagSmoother:
+        prm = gtsam.ISAM2Params()
+        prm.findUnusedFactorSlots = True                 # P2
+        prm.relinearizeSkip = 10
+        prm.setRelinearizeThreshold(0.1)
+        prm.enablePartialRelinearizationCheck = True
+        prm.setFactorization("QR")                       # P1: Cholesky rejects the early, ill-conditioned system
+        return gtsam.IncrementalFixedLagSmoother(self.cfg.lag_s, prm)
+
+    def set_initial_attitude(self, C_nb: Array, sigma_tilt_rad: float, sigma_heading_rad: float) -> None:
+        """Attitude prior for the first state (from the MRU's levelling and heading)."""
+        self._initial_attitude = (np.asarray(C_nb, dtype=float), sigma_tilt_rad, sigma_heading_rad)
+
+    @property
+    def initialised(self) -> bool:
+        return self.k >= 0
+
+    def _params(self, lat: float, lon: float, h: float) -> gtsam.PreintegrationParams:
+        C = self._C_n0_n(lat, lon)
+        g_n0 = C @ np.array([0.0, 0.0, float(earth.gravity(lat, h))])
+        p = gtsam.PreintegrationParams(g_n0)
+        c = self.cfg
+        p.setGyroscopeCovariance(np.eye(3) * c.gyro_noise_rad_sqrt_s**2)
+        p.setAccelerometerCovariance(np.eye(3) * c.accel_noise_mps_sqrt_s**2)
+        p.setIntegrationCovariance(np.eye(3) * c.integration_sigma**2)
+        p.setOmegaCoriolis(earth.earth_rate_n(self.origin[0]))      # type: ignore[index]
+        return p
+
+    def _C_n0_n(self, lat: float, lon: float) -> Array:
+        lat0, lon0, _ = self.origin  # type: ignore[misc]
+        return earth.C_ne(lat0, lon0) @ earth.C_ne(lat, lon).T
+
+    def _to_n0(self, lat: float, lon: float, h: float) -> Array:
+        return earth.lla_to_ned(lat, lon, h, self.origin)  # type: ignore[arg-type]
+
+    def _to_lla(self, p_n0: Array) -> tuple[float, float, float]:
+        lat, lon, h = earth.ned_to_lla(p_n0, self.origin)  # type: ignore[arg-type]
+        return float(lat), float(lon), float(h)
+
+    # ------------------------------------------------------------------ inputs
+    def add_imu(self, t: Array, dtheta_b: Array, dv_b: Array) -> list[SmootherEstimate]:
+        """Compensated increments (N, 3) over (t_prev, t]; returns the estimates made meanwhile."""
+        out: list[SmootherEstimate] = []
+        t_l = np.asarray(t, dtype=float)
+        i = 0
+        while i < t_l.size:
+            if self.pending is not None and t_l[i] > self.pending.t:
+                out.extend(self._close_epoch())
+                continue
+            if self.initialised and self.pending is None and t_l[i] - self.t_state > self.cfg.max_state_interval_s:
+                self.pending = _Epoch(self.t_imu)
+                continue
+            dt = t_l[i] - self.t_imu
+            if self.pim is not None and 0.0 < dt < 1.0:
+                w = dtheta_b[i] / dt
+                self.pim.integrateMeasurement(dv_b[i] / dt, w, dt)
+                self.w_b = w - self.bias.gyroscope()
+            self.t_imu = t_l[i]
+            i += 1
+        return out
+
+    def _epoch(self, t: float) -> _Epoch:
+        if self.pending is None or abs(self.pending.t - t) > 2e-3:
+            if self.pending is not None:
+                self._close_epoch()
+            self.pending = _Epoch(t)
+        return self.pending
+
+    def add_fix(self, fix: GnssFix) -> None:
+        if math.isfinite(fix.lat) and math.isfinite(fix.h) and fix.quality != 0:
+            self._epoch(fix.t).fix = fix
+
+    def add_velocity(self, v: GnssVelocity) -> None:
+        if np.all(np.isfinite(v.vel_n[:2])):
+            self._epoch(v.t).vel = v
+
+    def add_heading(self, m: Heading) -> None:
+        if not math.isfinite(m.heading):
+            return
+        if self.pending is not None and abs(m.t - self.pending.t) < 0.5 / max(1.0, 1.0):
+            self.pending.headings.append(m)
+        elif self.initialised:
+            self._epoch(m.t).headings.append(m)
+
+    # ------------------------------------------------------------------ states
+    def _close_epoch(self) -> list[SmootherEstimate]:
+        ep, self.pending = self.pending, None
+        if ep is None:
+            return []
+        if not self.initialised:
+            return self._initialise(ep)
+        return self._add_state(ep)
+
+    def _initialise(self, ep: _Epoch) -> list[SmootherEstimate]:
+        if ep.fix is None or self._initial_attitude is None:
+            return []
+        fix = ep.fix
+        self.origin = (fix.lat, fix.lon, fix.h)
+        C_nb, s_tilt, s_head = self._initial_attitude
+        C_n0b = self._C_n0_n(fix.lat, fix.lon) @ C_nb
+        p_imu = self._to_n0(fix.lat, fix.lon, fix.h) - C_n0b @ self.lever
+        v0 = np.zeros(3) if ep.vel is None else np.array(ep.vel.vel_n, dtype=float)
+        v0 = np.where(np.isfinite(v0), v0, 0.0)
+        pose = gtsam.Pose3(gtsam.Rot3(C_n0b), p_imu)
+        sig_p = self._pos_sigma(fix)
+        c = self.cfg
+        graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+        rot_sig = np.array([s_tilt, s_tilt, min(s_head, 3.0)])
+        # pose prior: rotation sigmas about body axes approximate nav axes for the tilt part (P6)
+        graph.add(gtsam.PriorFactorPose3(X(0), pose, gtsam.noiseModel.Diagonal.Sigmas(np.r_[rot_sig, sig_p * 3])))
+        graph.add(gtsam.PriorFactorVector(V(0), v0, gtsam.noiseModel.Isotropic.Sigma(3, c.prior_velocity_mps)))
+        graph.add(gtsam.PriorFactorConstantBias(B(0), gtsam.imuBias.ConstantBias(), gtsam.noiseModel.Diagonal.Sigmas(
+            np.r_[[c.prior_accel_bias_mps2] * 3, [c.prior_gyro_bias_rad_s] * 3])))
+        values.insert(X(0), pose)
+        values.insert(V(0), v0)
+        values.insert(B(0), gtsam.imuBias.ConstantBias())
+        self.k = 0
+        self.t_state = self.t_imu if self.t_imu > -math.inf else ep.t
+        self.times[0] = self.t_state
+        self._update(graph, values, {X(0): self.t_state, V(0): self.t_state, B(0): self.t_state})
+        self.nav = gtsam.NavState(pose.rotation(), pose.translation(), v0)
+        self.pim = gtsam.PreintegratedImuMeasurements(self._params(fix.lat, fix.lon, fix.h), self.bias)
+        self.last_fix_t = ep.t
+        self.counters["fixes"] += 1
+        return [self._estimate(0)]
+
+    def _add_state(self, ep: _Epoch) -> list[SmootherEstimate]:
+        c = self.cfg
+        i, j = self.k, self.k + 1
+        t_j = self.t_imu
+        dt_ij = t_j - self.t_state
+        if dt_ij <= 0.0 or self.pim is None:
+            return []
+        graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+        graph.add(gtsam.ImuFactor(X(i), V(i), X(j), V(j), B(i), self.pim))
+        graph.add(gtsam.BetweenFactorConstantBias(B(i), B(j), gtsam.imuBias.ConstantBias(),
+                                                  gtsam.noiseModel.Diagonal.Sigmas(math.sqrt(dt_ij) * np.r_[
+                                                      [c.accel_bias_rw_mps2_sqrt_s] * 3,
+                                                      [c.gyro_bias_rw_rad_s_sqrt_s] * 3])))
+        pred = self.pim.predict(self.nav, self.bias)
+        values.insert(X(j), pred.pose())
+        values.insert(V(j), pred.velocity())
+        values.insert(B(j), self.bias)
+        R = pred.pose().rotation().matrix()
+        u_b = np.cross(self.w_b, self.lever)
+        self._add_fix_factor(graph, ep, j, pred, R, t_j)
+        self._add_velocity_factor(graph, ep, j, pred, R, u_b, t_j)
+        self._add_heading_factors(graph, ep, j, R, t_j)
+        if ep.fix is None:
+            self.counters["coast_states"] += 1
+        stamps = {X(j): t_j, V(j): t_j, B(j): t_j}
+        if not self._update(graph, values, stamps):
+            self._restart()
+            return []
+        self.k, self.t_state = j, t_j
+        self.times[j] = t_j
+        self.counters["states"] += 1
+        est = self._estimate(j)
+        lat, lon, h = est.lat, est.lon, est.h
+        self.pim = gtsam.PreintegratedImuMeasurements(self._params(lat, lon, h), self.bias)   # P7: latest bias
+        out = [est]
+        lagged = self._lagged_estimate()
+        if lagged is not None:
+            out.append(lagged)
+        return out
+
+    def _restart(self) -> None:
+        """After a failed update: a new smoother, initialised again at the next fix (counted)."""
+        self.counters["restarts"] = self.counters.get("restarts", 0) + 1
+        if self.nav is not None and self.origin is not None:
+            lat, lon, _ = self._to_lla(self.nav.pose().translation())
+            C_nb = self._C_n0_n(lat, lon).T @ self.nav.pose().rotation().matrix()
+            self._initial_attitude = (C_nb, 1.0 * DEG, 2.0 * DEG)
+        self._smoother = self._new_smoother()
+        self.k, self.pim, self.nav, self.times, self._lagged = -1, None, None, {}, None
+        self.t_state = -math.inf
+
+    def _pos_sigma(self, fix: GnssFix) -> Array:
+        c = self.cfg
+        s = np.array([fix.sigma_n, fix.sigma_e, fix.sigma_d], dtype=float)
+        s = np.where(np.isfinite(s), s, c.position_sigma_default_m * np.array([1.0, 1.0, 1.5]))
+        return np.maximum(s, c.position_sigma_floor_m)
+
+    def _correlation_factor(self, t: float) -> float:
+        """Inflation of a fix sigma for time-correlated GNSS position error.
+
+        A first-order Gauss-Markov error of variance s^2 and correlation time tau has
+        the low-frequency spectral density 2 s^2 tau; white noise at the fix rate f has
+        s_w^2 / f. Equal information about the long-term position needs
+        ``s_w = s sqrt(2 tau f)`` (24 at 60 s and 5 Hz). Gating still uses ``s``.
+        """
+        interval = t - self._last_fix_epoch if math.isfinite(self._last_fix_epoch) else 1.0
+        self._last_fix_epoch = t
+        f = 1.0 / min(max(interval, 0.01), self.cfg.position_correlation_s)
+        return max(1.0, math.sqrt(2.0 * self.cfg.position_correlation_s * f))
+
+    def _robust(self, sigmas: Array) -> gtsam.noiseModel.Base:
+        base = gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigmas, dtype=float))
+        return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(self.cfg.huber_k), base)
+
+    def _prediction_sigma_m(self, t: float) -> float:
+        """How far the IMU prediction may have wandered since the last accepted fix (gate width)."""
+        dt = max(0.0, t - self.last_fix_t)
+        return math.sqrt(0.3**2 + (0.05 * dt) ** 2 + (0.5 * 5e-3 * dt * dt) ** 2)
+
+    def _add_fix_factor(self, graph: gtsam.NonlinearFactorGraph, ep: _Epoch, j: int, pred: gtsam.NavState,
+                        R: Array, t_j: float) -> None:
+        if ep.fix is None:
+            return
+        fix = ep.fix
+        self.counters["fixes"] += 1
+        z = self._to_n0(fix.lat, fix.lon, fix.h) - pred.velocity() * (ep.t - t_j)
+        sig = self._pos_sigma(fix)
+        innov = z - (pred.pose().translation() + R @ self.lever)
+        s_pred = self._prediction_sigma_m(ep.t)
+        nis = float(np.sum(innov**2 / (sig**2 + s_pred**2)))
+        if nis > self.cfg.gate_sigma**2:
+            self.counters["fixes_rejected"] += 1
+            return
+        graph.add(gtsam.GPSFactorArm(X(j), z, self.lever, self._robust(sig * self._correlation_factor(ep.t))))
+        self.last_fix_t = ep.t
+
+    def _add_velocity_factor(self, graph: gtsam.NonlinearFactorGraph, ep: _Epoch, j: int, pred: gtsam.NavState,
+                             R: Array, u_b: Array, t_j: float) -> None:
+        if ep.vel is None:
+            return
+        v = ep.vel
+        self.counters["velocities"] += 1
+        rows = 3 if math.isfinite(v.vel_n[2]) else 2
+        C = self._C_n0_n(*self._to_lla(pred.pose().translation())[:2])
+        z = C @ np.where(np.isfinite(v.vel_n), v.vel_n, 0.0)
+        sig = np.where(np.isfinite(v.sigma), v.sigma, self.cfg.velocity_sigma_default_mps)
+        sig = np.maximum(sig, self.cfg.velocity_sigma_floor_mps)[:rows]
+        innov = (z - (pred.velocity() + R @ u_b))[:rows]
+        s_pred = 0.05 + 0.01 * max(0.0, ep.t - self.last_fix_t)
+        if float(np.sum(innov**2 / (sig**2 + s_pred**2))) > self.cfg.gate_sigma**2:
+            self.counters["velocities_rejected"] += 1
+            return
+        graph.add(velocity_factor(X(j), V(j), z, u_b, self._robust(sig)))
+
+    def _add_heading_factors(self, graph: gtsam.NonlinearFactorGraph, ep: _Epoch, j: int, R: Array,
+                             t_j: float) -> None:
+        for m in ep.headings:
+            self.counters["headings"] += 1
+            # heading of body x in n0 from the measured true heading at the state's position
+            yaw_rate = float((R @ self.w_b)[2])
+            psi = m.heading + yaw_rate * (t_j - m.t) + self._heading_n0_offset(R)
+            sig = m.sigma if math.isfinite(m.sigma) and m.sigma > 0 else self.cfg.heading_sigma_default_rad
+            sig = max(sig, self.cfg.heading_sigma_floor_rad)
+            err = (math.atan2(R[1, 0], R[0, 0]) - psi + math.pi) % (2 * math.pi) - math.pi
+            s_pred = 0.5 * DEG + 0.01 * DEG * max(0.0, t_j - self.last_fix_t)
+            if err**2 > self.cfg.gate_sigma**2 * (sig**2 + s_pred**2) and self.counters["states"] > 50:
+                self.counters["headings_rejected"] += 1
+                continue
+            graph.add(heading_factor(X(j), psi, self._robust(np.array([sig]))))
+
+    def _heading_n0_offset(self, R_n0b: Array) -> float:
+        """Meridian convergence: heading in n0 minus true heading at the current position."""
+        p = self.nav.pose().translation() if self.nav is not None else np.zeros(3)
+        lat, lon, _ = self._to_lla(p)
+        C = self._C_n0_n(lat, lon)
+        return math.atan2(C[1, 0], C[0, 0])
+
+    def _update(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, stamps: dict) -> bool:
+        t0 = time.perf_counter()
+        try:
+            self._smoother.update(graph, values, stamps)                    # P3: every key stamped
+        except (RuntimeError, IndexError) as e:                             # P4, P14: exceptions, not crashes
+            self.counters["smoother_errors"] += 1
+            self.last_error = f"{type(e).__name__}: {e}"
+            return False
+        finally:
+            self.update_ms.append((time.perf_counter() - t0) * 1e3)
+        return True
+
+    # ------------------------------------------------------------------ outputs
+    def _estimate(self, j: int, lagged: bool = False) -> SmootherEstimate:
+        sm = self._smoother
+        pose = sm.calculateEstimatePose3(X(j))
+        vel = sm.calculateEstimateVector(V(j))
+        bias = sm.calculateEstimateConstantBias(B(j))
+        if not lagged:
+            self.nav = gtsam.NavState(pose.rotation(), pose.translation(), vel)
+            self.bias = bias
+        lat, lon, h = self._to_lla(pose.translation())
+        C_n_n0 = self._C_n0_n(lat, lon).T
+        R = pose.rotation().matrix()
+        cov_att = cov_pos = None
+        if lagged or j % self.cfg.covariance_every == 0:
+            try:
+                P = sm.marginalCovariance(X(j))                           # body frame, [rot, trans] (P6)
+                A = C_n_n0 @ R
+                cov_att, cov_pos = A @ P[:3, :3] @ A.T, A @ P[3:, 3:] @ A.T
+            except (RuntimeError, IndexError):
+                pass
+        return SmootherEstimate(t=self.times[j], lat=lat, lon=lon, h=h, C_nb=C_n_n0 @ R, vel_n=C_n_n0 @ vel,
+                                accel_bias_b=np.array(bias.accelerometer()), gyro_bias_b=np.array(bias.gyroscope()),
+                                cov_att_n=cov_att, cov_pos_n=cov_pos, lagged=lagged)
+
+    def _lagged_estimate(self) -> SmootherEstimate | None:
+        """The oldest state still in the window: smoothed over the whole lag (delayed output)."""
+        t_min = self.t_state - self.cfg.lag_s
+        old = [j for j, t in self.times.items() if t < t_min - 1.0]
+        for j in old:
+            del self.times[j]
+        candidates = [j for j, t in self.times.items() if t >= t_min + 0.5]
+        if not candidates:
+            return None
+        j = min(candidates)
+        if self._lagged is not None and self._lagged.t >= self.times[j]:
+            return None
+        try:
+            self._lagged = self._estimate(j, lagged=True)
+        except (RuntimeError, IndexError):
+            return None
+        return self._lagged
+
+    def stats(self) -> dict[str, float]:
+        u = np.array(self.update_ms) if self.update_ms else np.array([math.nan])
+        return {"updates": float(len(self.update_ms)), "update_ms_median": float(np.median(u)),
+                "update_ms_p99": float(np.percentile(u, 99)), "update_ms_max": float(np.max(u)),
+                **{k: float(v) for k, v in self.counters.items()}}

@@ -1,0 +1,279 @@
+"""GNSS aiding: the processor's link to the factor-graph smoother, and the feedback.
+
+Problem: gtsam holds the GIL and an update can take tens of milliseconds
+(GTSAM_NOTES P10), while the MRU core must keep its 200 Hz cadence. The
+smoother therefore runs behind a link with two transports of one interface:
+
+* :class:`InlineSmoother` calls :class:`~seapath.fusion.smoother.GnssSmoother`
+  synchronously (replay, tests: deterministic, as fast as possible);
+* :class:`ProcessSmoother` runs it in its own process (the daemon): inputs go
+  through a bounded queue that never blocks (a full queue is counted as
+  dropped), estimates come back through a second queue and are applied when the
+  processor next polls, typically one block (50 ms) later.
+
+Feedback (the paper's Seapath extension): for each online estimate at epoch
+``t_k`` the attitude error ``eps = Log(C_sm C_mru(t_k)^T)`` (the MRU attitude at
+the same epoch, from a short history) is a three-axis measurement for the MRU's
+block-12 filter; the smoother's gyro and accelerometer biases replace the
+MRU's. The position tracker is anchored at the smoother's IMU position and
+velocity. Lagged estimates (smoothed over the whole window) are kept as the
+delayed output.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import multiprocessing as mp
+import queue
+from collections import deque
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .fusion import rotation
+from .fusion.mru import Mru, MruBlock, _dcm
+from .fusion.navigator import PositionTracker
+from .fusion.smoother import GnssSmoother, SmootherConfig, SmootherEstimate
+from .fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading
+
+log = logging.getLogger(__name__)
+Array = NDArray[np.float64]
+DEG = math.pi / 180.0
+
+
+class InlineSmoother:
+    """The smoother in the caller's thread: ``send`` runs it, ``poll`` returns what it produced."""
+
+    def __init__(self, cfg: SmootherConfig) -> None:
+        self.sm = GnssSmoother(cfg)
+        self._out: list[SmootherEstimate] = []
+        self.dropped = 0
+
+    def send(self, kind: str, *payload: Any) -> None:
+        self._out.extend(dispatch(self.sm, kind, payload))
+
+    def poll(self) -> list[SmootherEstimate]:
+        out, self._out = self._out, []
+        return out
+
+    def stats(self) -> dict[str, float]:
+        return {**self.sm.stats(), "dropped_inputs": float(self.dropped)}
+
+    def close(self) -> None:
+        pass
+
+
+def dispatch(sm: GnssSmoother, kind: str, payload: tuple) -> list[SmootherEstimate]:
+    """Apply one message to the smoother (shared by both transports)."""
+    if kind == "imu":
+        return sm.add_imu(*payload)
+    if kind == "fix":
+        sm.add_fix(payload[0])
+    elif kind == "vel":
+        sm.add_velocity(payload[0])
+    elif kind == "heading":
+        sm.add_heading(payload[0])
+    elif kind == "init":
+        sm.set_initial_attitude(*payload)
+    return []
+
+
+def _worker(cfg: SmootherConfig, inq: Any, outq: Any) -> None:
+    sm = GnssSmoother(cfg)
+    n = 0
+    while True:
+        kind, payload = inq.get()
+        if kind == "stop":
+            break
+        for est in dispatch(sm, kind, payload):
+            outq.put(("estimate", est))
+        n += 1
+        if n % 200 == 0:
+            outq.put(("stats", sm.stats()))
+    outq.put(("stats", sm.stats()))
+
+
+class ProcessSmoother:
+    """The smoother in its own process; never blocks the caller (see module doc)."""
+
+    def __init__(self, cfg: SmootherConfig, max_queue: int = 2000) -> None:
+        ctx = mp.get_context("spawn")
+        self.inq = ctx.Queue(maxsize=max_queue)
+        self.outq = ctx.Queue()
+        self.proc = ctx.Process(target=_worker, args=(cfg, self.inq, self.outq), name="seapath-smoother",
+                                daemon=True)
+        self.proc.start()
+        self.dropped = 0
+        self._stats: dict[str, float] = {}
+
+    def send(self, kind: str, *payload: Any) -> None:
+        try:
+            self.inq.put_nowait((kind, payload))
+        except queue.Full:
+            self.dropped += 1
+            if self.dropped in (1, 100) or self.dropped % 10000 == 0:
+                log.warning("smoother input queue full: %d messages dropped so far", self.dropped)
+
+    def poll(self) -> list[SmootherEstimate]:
+        out = []
+        while True:
+            try:
+                kind, item = self.outq.get_nowait()
+            except queue.Empty:
+                return out
+            if kind == "estimate":
+                out.append(item)
+            else:
+                self._stats = item
+
+    def stats(self) -> dict[str, float]:
+        return {**self._stats, "dropped_inputs": float(self.dropped), "alive": float(self.proc.is_alive())}
+
+    def close(self) -> None:
+        try:
+            self.inq.put(("stop", ()), timeout=0.5)
+        except queue.Full:
+            pass
+        self.proc.join(timeout=2.0)
+        if self.proc.is_alive():
+            self.proc.terminate()
+        self.poll()
+
+
+class _AttitudeHistory:
+    """The MRU's attitude over the last seconds, as the corrected core would have had it.
+
+    A smoother estimate for epoch ``t_k`` arrives after later MRU samples were made;
+    corrections applied after ``t_k`` must be composed onto the recorded attitude at
+    ``t_k`` before comparing, or each correction would be counted again.
+    """
+
+    def __init__(self, keep_s: float = 10.0) -> None:
+        self.keep_s = keep_s
+        self.blocks: deque[tuple[Array, Array, Array, Array]] = deque()
+        self.corrections: deque[tuple[float, Array]] = deque()
+
+    def add(self, t: Array, mb: MruBlock) -> None:
+        self.blocks.append((t, mb.roll, mb.pitch, mb.heading))
+        while self.blocks and self.blocks[-1][0][-1] - self.blocks[0][0][-1] > self.keep_s:
+            self.blocks.popleft()
+        while self.corrections and t[-1] - self.corrections[0][0] > self.keep_s:
+            self.corrections.popleft()
+
+    def corrected(self, t_applied: float, R: Array) -> None:
+        self.corrections.append((t_applied, R))
+
+    def at(self, t: float) -> Array | None:
+        for bt, r, p, h in reversed(self.blocks):
+            if bt[0] - 1e-9 <= t <= bt[-1] + 1e-9:
+                i = min(int(np.searchsorted(bt, t - 1e-9)), bt.size - 1)
+                if not math.isfinite(r[i]):
+                    return None
+                C = rotation.euler_to_dcm(r[i], p[i], h[i])
+                for t_c, R in self.corrections:
+                    if t_c >= bt[i]:
+                        C = R @ C
+                return C
+        return None
+
+
+class GnssAiding:
+    """Feeds the smoother from the processor and applies its estimates (see module doc)."""
+
+    def __init__(self, link: InlineSmoother | ProcessSmoother, mru: Mru, nav: PositionTracker) -> None:
+        self.link = link
+        self.mru = mru
+        self.nav = nav
+        self.history = _AttitudeHistory()
+        self.delayed: list[SmootherEstimate] = []
+        self.last: SmootherEstimate | None = None
+        self._initialised = False
+        self._cov_att = np.eye(3) * (0.05 * DEG) ** 2
+        self.counters = {"smoother_estimates": 0, "smoother_feedback": 0}
+
+    @staticmethod
+    def config(cfg: Any) -> SmootherConfig:
+        """Smoother settings from the seapath configuration (SI conversion of [smoother] and [imu])."""
+        s, imu = cfg.smoother, cfg.imu
+        return SmootherConfig(
+            lever_imu_to_antenna_b=tuple(cfg.vessel.lever_arm_imu_to_antenna_m), lag_s=s.lag_s,
+            gyro_noise_rad_sqrt_s=imu.gyro_arw_deg_per_sqrt_h * DEG / 60.0 * s.noise_inflation,
+            accel_noise_mps_sqrt_s=imu.accel_vrw_m_per_s_per_sqrt_h / 60.0 * s.noise_inflation,
+            gyro_bias_rw_rad_s_sqrt_s=imu.gyro_bias_instability_deg_per_s * DEG
+            / math.sqrt(imu.gyro_bias_instability_time_s),
+            accel_bias_rw_mps2_sqrt_s=imu.accel_bias_instability_mg * 9.80665e-3
+            / math.sqrt(imu.gyro_bias_instability_time_s),
+            prior_accel_bias_mps2=imu.accel_residual_bias_mg * 9.80665e-3,
+            prior_gyro_bias_rad_s=imu.gyro_turn_on_bias_deg_per_s * DEG,
+            gate_sigma=s.gate_sigma, huber_k=s.huber_k,
+            position_correlation_s=s.gnss_position_correlation_s,
+            heading_sigma_default_rad=cfg.aiding.heading_sigma_deg * DEG)
+
+    # ---------------------------------------------------------------- inputs
+    def on_imu(self, t: Array, mb: MruBlock) -> None:
+        self.history.add(t, mb)
+        if not self.mru.levelled or mb.dtheta_b is None:
+            return
+        if not self._initialised:
+            sig = self.mru.kf.sigma_attitude
+            s_head = float(sig[2]) if self.mru.heading_known else 3.0
+            self.link.send("init", _dcm(self.mru.q), max(float(max(sig[0], sig[1])), 0.5 * DEG), s_head)
+            self._initialised = True
+        self.link.send("imu", np.asarray(t), np.asarray(mb.dtheta_b), np.asarray(mb.dv_b))
+        self.apply(self.link.poll(), float(t[-1]))
+
+    def on_fix(self, fix: GnssFix) -> None:
+        self.link.send("fix", fix)
+
+    def on_velocity(self, v: GnssVelocity) -> None:
+        self.link.send("vel", v)
+
+    def on_course(self, c: CourseOverGround) -> None:
+        """RMC/VTG: a horizontal velocity (no vertical component)."""
+        if math.isfinite(c.speed) and math.isfinite(c.course):
+            v = (c.speed * math.cos(c.course), c.speed * math.sin(c.course), math.nan)
+            self.link.send("vel", GnssVelocity(c.t, v))
+
+    def on_heading(self, h: Heading) -> None:
+        self.link.send("heading", h)
+
+    # ---------------------------------------------------------------- feedback
+    def apply(self, estimates: list[SmootherEstimate], t_now: float) -> None:
+        for e in estimates:
+            if e.lagged:
+                self.delayed.append(e)
+                continue
+            self.counters["smoother_estimates"] += 1
+            if e.cov_att_n is not None:
+                self._cov_att = e.cov_att_n
+            C_mru = self.history.at(e.t)
+            if C_mru is None:
+                continue
+            dR = e.C_nb @ C_mru.T
+            eps = rotation.quat_to_rotvec(rotation.dcm_to_quat(dR))
+            self.mru.apply_external_attitude(eps, self._cov_att, e.gyro_bias_b, e.accel_bias_b, t_now)
+            self.history.corrected(t_now, dR)
+            sig_h = math.nan if e.cov_pos_n is None else math.sqrt(e.cov_pos_n[0, 0] + e.cov_pos_n[1, 1])
+            self.nav.set_state(e.t, e.lat, e.lon, e.h, e.vel_n, sig_h)
+            self.mru.set_velocity(tuple(e.vel_n))
+            self.mru.set_position(e.lat, e.h)
+            self.counters["smoother_feedback"] += 1
+            self.last = e
+
+    def take_delayed(self) -> list[SmootherEstimate]:
+        out, self.delayed = self.delayed, []
+        return out
+
+    def stats(self) -> dict[str, float]:
+        return {**self.link.stats(), **{k: float(v) for k, v in self.counters.items()}}
+
+    def close(self) -> None:
+        self.link.close()
+
+
+def make_link(cfg: SmootherConfig, mode: str) -> InlineSmoother | ProcessSmoother:
+    if mode == "process":
+        return ProcessSmoother(cfg)
+    return InlineSmoother(replace(cfg))
