@@ -1,4 +1,4 @@
-"""Command line: ``seapath run | simulate | replay | check-config``.
+"""Command line: ``seapath run | simulate | replay | check-config | calibrate``.
 
 Argument parsing only; the work is done by library classes. Errors on bad
 files, flags or configuration print one line naming the file, line or key and
@@ -65,7 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=1)
 
     rp = sub.add_parser("replay", help="process recorded files as fast as possible")
-    rp.add_argument("--imu", required=True, help="IMU increments file")
+    rp.add_argument("--recording", help="raw recording directory of seapath run (logs/recording-...); "
+                    "replaces --imu/--nmea/--gnss")
+    rp.add_argument("--imu", help="IMU increments file (required unless --recording)")
     rp.add_argument("--nmea", help="time-tagged NMEA log")
     rp.add_argument("--gnss", help="GNSS position file")
     rp.add_argument("--gnss-vel", help="GNSS velocity file")
@@ -77,6 +79,23 @@ def build_parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser("check-config", help="validate a configuration file and print the effective values")
     c.add_argument("file")
+
+    cal = sub.add_parser("calibrate", help="factory calibration (seed paper section 5): plan, fit, simulate")
+    cs = cal.add_subparsers(dest="calibrate_command", required=True)
+    cp = cs.add_parser("plan", help="print the rate/temperature schedule and why each step is needed")
+    cp.add_argument("--out", help="also write the schedule file")
+    cf = cs.add_parser("fit", help="fit a session directory; write the calibration file if it passes")
+    cf.add_argument("--input", required=True, help="session directory (session.toml, imu.txt, schedule.txt)")
+    cf.add_argument("--out", help="calibration file (default config/calibration-<serial>.toml)")
+    cf.add_argument("--report", help="also write the JSON report (parameters, sigmas, residues per segment)")
+    cf.add_argument("--base", help="swing sessions: calibration file to update (gyro, accel kept)")
+    cf.add_argument("--force", action="store_true", help="write the calibration even if quality control fails")
+    cm = cs.add_parser("simulate", help="write a simulated calibration session (raw MEMS sensor)")
+    cm.add_argument("--out", required=True, help="session directory")
+    cm.add_argument("--seed", type=int, default=1)
+    cm.add_argument("--fault", help="break the session on purpose: scale-x, missing-temperature, swapped-axis, "
+                                    "wrong-rate, faulty-gyro-y")
+    cm.add_argument("--swing", action="store_true", help="a ship's swing (magnetometer) instead of a rate table")
     return p
 
 
@@ -103,9 +122,30 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_replay_recording(args: argparse.Namespace) -> int:
+    from . import config
+    from .recording import replay_recording
+    if args.imu or args.nmea or args.gnss or args.gnss_vel or args.lever_arm_antenna or args.aiding is not None:
+        raise SeapathError("--recording replays the recorded inputs with the recorded configuration; "
+                           "expected no --imu/--nmea/--gnss/--gnss-vel/--lever-arm-antenna/--aiding with it")
+    rep = replay_recording(args.recording, args.solution, config.load(args.config) if args.config else None)
+    err = sys.stderr
+    err.write(f"replayed {rep.ticks} loop steps, {rep.samples} IMU samples in {rep.wall_s:.2f} s\n")
+    for name, h in rep.health.items():
+        err.write(f"{name}: {h}\n")
+    for w in rep.warnings:
+        err.write(f"warning: {w}\n")
+    err.write(f"solution: {args.solution}\n")
+    return 0
+
+
 def _cmd_replay(args: argparse.Namespace) -> int:
     from . import config
     from .replay import ReplayInputs, run_replay
+    if args.recording:
+        return _cmd_replay_recording(args)
+    if not args.imu:
+        raise SeapathError("replay: expected --imu FILE (or --recording DIR)")
     cfg = config.load(args.config)
     rep = run_replay(ReplayInputs(args.imu, args.nmea, args.gnss, args.gnss_vel), args.solution, cfg,
                      aiding=args.aiding, lever_arm_antenna=args.lever_arm_antenna, progress=not args.no_progress)
@@ -136,7 +176,13 @@ def _cmd_check_config(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"run": _cmd_run, "simulate": _cmd_simulate, "replay": _cmd_replay, "check-config": _cmd_check_config}
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from . import calibrate
+    return calibrate.run_command(args, sys.stdout, sys.stderr)
+
+
+COMMANDS = {"run": _cmd_run, "simulate": _cmd_simulate, "replay": _cmd_replay, "check-config": _cmd_check_config,
+            "calibrate": _cmd_calibrate}
 
 
 def _join_negative_vectors(argv: list[str]) -> list[str]:

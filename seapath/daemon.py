@@ -4,12 +4,20 @@ Without a configuration it runs the built-in vessel simulator as its sensor
 source at real time, writes telegrams to stdout and a live one-line status to
 stderr. The loop, per block of sensor data (50 ms by default):
 
-1. take the next block from the source: IMU arrays plus time-tagged NMEA lines;
-2. decode the NMEA (counted rejections, never fatal) into typed records;
+1. take the next block from the source: the simulator's IMU arrays and
+   time-tagged NMEA lines, or, with ``[[input]]`` sections, everything the
+   reader threads queued since the last step (drained without blocking,
+   recorded raw, decoded and time-stamped by :mod:`seapath.io.inputs`);
+2. decode the simulator's NMEA (counted rejections, never fatal) into typed records;
 3. push both through the :class:`~seapath.processor.Processor` (same as replay);
 4. emit each output port's telegrams at its rate on the sensor time base;
 5. write the solution CSV under ``logs/``; refresh the status line;
-6. sleep until wall-clock time catches up with sensor time.
+6. sleep until wall-clock time catches up with sensor time (simulator), or
+   until the next 50 ms step (live inputs: ``--duration`` is then wall time).
+
+Health (per input: bytes, frames, lost frames, rejections, queue drops,
+reconnects, clock offset and jitter; recording; per output: sent, dropped,
+TCP clients) is kept in :attr:`Daemon.health` and logged every minute and at stop.
 
 SIGINT and SIGTERM only set a stop event; the loop ends within one block and
 closes its files cleanly.
@@ -28,14 +36,16 @@ from typing import TextIO
 
 from . import calfile, config as config_mod
 from .io.nmea_in import NmeaDecoder, NmeaGnssAssembler
-from .outputs import OutputPort, open_port
+from .outputs import Publisher, check_section
 from .processor import Processor, Snapshot
+from .recording import NavStepper
 from .solution import SolutionWriter
-from .sources import SimulatorSource
-from .telegrams import TELEGRAMS, compose
+from .sources import LiveSource, SimulatorSource
 
 log = logging.getLogger(__name__)
 DEG = 180.0 / math.pi
+LIVE_STEP_S = 0.05            # live inputs: one loop step per 50 ms of wall time
+HEALTH_LOG_INTERVAL_S = 60.0  # health (inputs, recording, outputs) logged this often and at stop
 
 
 def status_line(s: Snapshot, nmea_ok: int, nmea_bad: int) -> str:
@@ -60,10 +70,9 @@ class Daemon:
         self.stderr = stderr or sys.stderr
         self.stop = stop or threading.Event()
         for o in cfg.output:
-            bad = [n for n in o.telegrams if n not in TELEGRAMS]
-            if bad:
-                raise config_mod.ConfigError(f"[[output]] telegrams: unknown {', '.join(bad)}; "
-                                             f"expected some of {', '.join(TELEGRAMS)}")
+            check_section(o)
+        self.health: dict = {}
+        self.snapshot: Snapshot | None = None       # the last solution epoch, after run()
 
     def _install_signals(self) -> None:
         if threading.current_thread() is not threading.main_thread():
@@ -76,56 +85,81 @@ class Daemon:
         cfg = self.cfg
         cal_path = config_mod.calibration_path(cfg)
         calibration = calfile.load_calibration(cal_path) if cal_path else None
-        source = SimulatorSource(cfg.source)
+        source: SimulatorSource | LiveSource = LiveSource(cfg) if cfg.input else SimulatorSource(cfg.source)
         cfg = source.adjust_config(cfg)
         proc = Processor(cfg, calibration)
+        stepper = NavStepper(proc)
         decoder, assembler = NmeaDecoder(), NmeaGnssAssembler()
-        ports: list[OutputPort] = [open_port(o, self.stdout) for o in cfg.output]
-        next_emit = [math.nan] * len(ports)
+        publisher = Publisher(cfg.output, self.stdout)
         writer = self._solution_writer()
         log.info("effective configuration: %s", config_mod.effective(cfg))
         tty = self.stderr.isatty()
         wall0, t0 = time.monotonic(), None
-        last_status = -math.inf
+        last_status = last_health = -math.inf
+        tick = source.block_s if isinstance(source, SimulatorSource) else LIVE_STEP_S
+        source.start()
         try:
             while not self.stop.is_set():
-                imu, lines = source.next_block()
-                events = []
-                for t, text in lines:
+                block = source.next_block()
+                events = list(block.records)
+                for t, text in block.lines:
                     events.extend(assembler.feed(decoder.decode(text, t)))
-                sol = proc.push(imu, events)
-                if writer:
+                sol = stepper.push(block.imu, events)
+                if writer and sol is not None:
                     writer.write(sol)
                 s = proc.snapshot
-                t0 = float(imu.t[0]) if t0 is None else t0
-                for i, (port, o) in enumerate(zip(ports, cfg.output)):
-                    if not (next_emit[i] <= s.t):
-                        next_emit[i] = s.t if math.isnan(next_emit[i]) else next_emit[i]
-                    while next_emit[i] <= s.t:
-                        port.write(compose(o.telegrams, s, o.talker))
-                        next_emit[i] += 1.0 / o.rate_hz
-                if time.monotonic() - last_status >= cfg.log.status_interval_s:
-                    last_status = time.monotonic()
-                    bad = decoder.total - decoder.counts.get("accepted", 0)
-                    line = status_line(s, decoder.counts.get("accepted", 0), bad)
+                if block.imu is not None and block.imu.t.size:
+                    t0 = float(block.imu.t[0]) if t0 is None else t0
+                publisher.publish(s, tuple(getattr(proc.mru, "bias_b", (math.nan,) * 3)))
+                now = time.monotonic()
+                if now - last_status >= cfg.log.status_interval_s:
+                    last_status = now
+                    ok, bad = self._nmea_counts(decoder, source)
+                    line = status_line(s, ok, bad)
                     self.stderr.write(("\r" + line + "\033[K") if tty else (line + "\n"))
                     self.stderr.flush()
-                if self.duration_s is not None and s.t - t0 >= self.duration_s:
-                    break
-                if cfg.source.realtime:
+                if now - last_health >= HEALTH_LOG_INTERVAL_S or self.stop.is_set():
+                    last_health = now
+                    self._log_health(source, publisher)
+                if self.duration_s is not None:
+                    elapsed = (now - wall0) if source.live else (s.t - t0 if t0 is not None else 0.0)
+                    if elapsed >= self.duration_s:
+                        break
+                if source.live:
+                    self.stop.wait(max(0.0, tick - (time.monotonic() - now)))
+                elif cfg.source.realtime and t0 is not None:
                     lag = wall0 + (s.t - t0) / cfg.source.speedup - time.monotonic()
                     if lag > 0:
                         self.stop.wait(lag)
         finally:
-            for p in ports:
-                p.close()
+            self.snapshot = proc.snapshot
+            source.close()
+            publisher.close()
             if writer:
                 writer.close()
             if tty:
                 self.stderr.write("\n")
+            self._log_health(source, publisher)
             log.info("stopped at t=%.2f s; counters %s; outputs %s", proc.snapshot.t, proc.snapshot.counters,
-                     [(p.describe(), p.sent, p.dropped) for p in ports])
+                     [(p.describe(), p.sent, p.dropped) for p in publisher.ports])
         return 0
+
+    @staticmethod
+    def _nmea_counts(decoder: NmeaDecoder, source: SimulatorSource | LiveSource) -> tuple[int, int]:
+        """(accepted, rejected) NMEA sentences: the simulator's decoder, or every live input's."""
+        if not source.live:
+            return decoder.counts.get("accepted", 0), decoder.total - decoder.counts.get("accepted", 0)
+        ok = bad = 0
+        for inp in source.health()["inputs"].values():
+            counts = inp.get("sentences", {})
+            ok += counts.get("accepted", 0)
+            bad += sum(counts.values()) - counts.get("accepted", 0)
+        return ok, bad
+
+    def _log_health(self, source: SimulatorSource | LiveSource, publisher: Publisher) -> None:
+        """Refresh :attr:`health` (inputs, recording, outputs: sent/dropped) and log it."""
+        self.health = {**source.health(), "outputs": publisher.health()}
+        log.info("health: %s", self.health)
 
     def _solution_writer(self) -> SolutionWriter | None:
         if not self.cfg.log.solution_file:

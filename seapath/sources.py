@@ -1,28 +1,60 @@
-"""Sensor sources for ``seapath run``.
+"""Sensor sources for ``seapath run``: the built-in simulator, or the configured inputs.
 
-The foundation has one: the built-in vessel simulator, which gives IMU blocks
-and time-tagged NMEA lines exactly as a real installation would (GNSS, heading
-and speed log over NMEA). Real serial/UDP/TCP inputs come with the I/O issue.
+Problem: the daemon loop takes one block of sensor data per step, whatever
+the sensors are, and must never wait for a sensor. Two sources give it that:
+
+* :class:`SimulatorSource` (no ``[[input]]`` configured): the vessel simulator
+  gives IMU blocks and time-tagged NMEA lines directly, paced by the daemon.
+* :class:`LiveSource`: one reader thread per ``[[input]]`` (serial, UDP, TCP,
+  file; :mod:`seapath.io.transports`) fills a bounded queue; each step drains
+  every queue without blocking, records the chunks raw
+  (:mod:`seapath.recording`) and passes them through the deterministic
+  :class:`~seapath.io.inputs.InputPipeline`.
+
+:class:`SimulatorEmitter` is the other end of a live installation for tests
+and demonstrations: it runs the simulator and writes raw IMU frames and NMEA
+lines to file descriptors or sockets (e.g. a pseudo-terminal master), so
+``seapath run`` can be exercised with a serial IMU at 115200 Bd, 200 Hz.
 """
 from __future__ import annotations
 
 import logging
-from dataclasses import replace
+import os
+import threading
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any, Callable
 
-from .config import Config, SourceSection
+from .config import Config, ConfigError, InputSection, SourceSection
+from .io.imu_frame import ImuFrameEncoder
+from .io.inputs import InputPipeline
+from .io.transports import (FileReader, InputReader, SerialReader, TcpClientReader, TcpServerReader,
+                            UdpReader)
 from .processor import ImuArrays
+from .recording import RecordingWriter, config_record, imu_arrays, input_specs
 
 log = logging.getLogger(__name__)
+_PARITY = {"none": "N", "even": "E", "odd": "O", "mark": "M", "space": "S"}
+
+
+@dataclass
+class SourceBlock:
+    """One step of sensor data: IMU samples (None: none arrived), NMEA lines to decode, records."""
+
+    imu: ImuArrays | None
+    lines: list[tuple[float, str]] = field(default_factory=list)
+    records: list[Any] = field(default_factory=list)
 
 
 class SimulatorSource:
     """The built-in simulator, read in blocks of ``block_s`` seconds of sensor time."""
 
+    live = False
+
     def __init__(self, section: SourceSection, block_s: float = 0.05) -> None:
         from .sim.scenarios import SCENARIOS
         from .sim.simulator import LiveSimulator
         if section.scenario not in SCENARIOS:
-            from .errors import ConfigError
             raise ConfigError(f"[source] scenario: expected one of {', '.join(SCENARIOS)}, "
                               f"found {section.scenario!r}")
         self.sim = LiveSimulator(section.scenario, seed=section.seed)
@@ -40,6 +72,169 @@ class SimulatorSource:
                  s.name, s.seed, s.description, vessel.lever_arm_imu_to_cg_m, vessel.lever_arm_imu_to_antenna_m)
         return replace(cfg, vessel=vessel, aiding=aiding)
 
-    def next_block(self) -> tuple[ImuArrays, list[tuple[float, str]]]:
+    def start(self) -> None:
+        pass
+
+    def next_block(self) -> SourceBlock:
         b = self.sim.next_block(self.block_s)
-        return ImuArrays(b.t, b.dtheta, b.dv, b.temperature, b.mag), b.nmea
+        return SourceBlock(ImuArrays(b.t, b.dtheta, b.dv, b.temperature, b.mag), b.nmea)
+
+    def health(self) -> dict[str, Any]:
+        return {}
+
+    def close(self) -> None:
+        pass
+
+
+def make_reader(section: InputSection, name: str, clock: Callable[[], float] = time.monotonic) -> InputReader:
+    """The reader thread of one ``[[input]]`` section (not started)."""
+    kw: dict[str, Any] = dict(queue_chunks=section.queue_chunks, reconnect_s=section.reconnect_interval_s,
+                              clock=clock)
+    where = f"[[input]] {name}"
+    if section.kind == "serial":
+        if not section.path:
+            raise ConfigError(f"{where}: kind serial needs path (the device)")
+        flow = section.flow_control
+        return SerialReader(name, section.path, section.baud, section.data_bits, _PARITY[section.parity],
+                            section.stop_bits, flow == "rtscts", flow == "xonxoff",
+                            "" if section.pps_line == "none" else section.pps_line, section.pps_edge, **kw)
+    if section.pps_line != "none":
+        raise ConfigError(f"{where}: pps_line needs kind serial, found kind {section.kind}")
+    if section.kind == "udp":
+        return UdpReader(name, section.address, section.port, section.multicast_group,
+                         section.multicast_interface, **kw)
+    if section.kind == "tcp_client":
+        if not section.port:
+            raise ConfigError(f"{where}: kind tcp_client needs port")
+        return TcpClientReader(name, section.address, section.port, **kw)
+    if section.kind == "tcp_server":
+        return TcpServerReader(name, section.address, section.port, **kw)
+    if not section.path:
+        raise ConfigError(f"{where}: kind file needs path")
+    return FileReader(name, section.path, section.follow, rate_bytes_per_s=section.rate_bytes_per_s, **kw)
+
+
+class LiveSource:
+    """The configured inputs: reader threads, raw recording, the input pipeline (module doc)."""
+
+    live = True
+
+    def __init__(self, cfg: Config, clock: Callable[[], float] = time.monotonic,
+                 record: bool | None = None) -> None:
+        specs = input_specs(cfg)
+        names = [s.name for s in specs]
+        if len(set(names)) != len(names):
+            raise ConfigError(f"[[input]] name: expected distinct names, found {names}")
+        try:
+            self.pipeline = InputPipeline(specs)
+        except ValueError as e:
+            raise ConfigError(f"[[input]] role: {e}") from None
+        self.clock = clock
+        self.readers = [make_reader(sec, spec.name, clock) for sec, spec in zip(cfg.input, specs)]
+        record = cfg.recording.enabled if record is None else record
+        header = {"format": 1, "inputs": [s.__dict__ for s in specs], "config": config_record(cfg)}
+        self.recorder = RecordingWriter(cfg.log.directory, header, cfg.recording) if record else None
+        self.steps = 0
+
+    def adjust_config(self, cfg: Config) -> Config:
+        return cfg
+
+    def start(self) -> None:
+        for r in self.readers:
+            r.start()
+
+    def next_block(self) -> SourceBlock:
+        """Everything received since the last call (never blocks)."""
+        now = self.clock()
+        chunks = [(i, c) for i, r in enumerate(self.readers) for c in r.drain()]
+        if self.recorder is not None:
+            self.recorder.write_tick(now, chunks)
+        out = self.pipeline.step(chunks)
+        self.steps += 1
+        return SourceBlock(imu_arrays(out.imu), [], out.records)
+
+    def health(self) -> dict[str, Any]:
+        decoded = self.pipeline.health()
+        inputs = {r.name: {**r.health(), **decoded.get(r.name, {})} for r in self.readers}
+        out: dict[str, Any] = {"inputs": inputs, "pipeline": decoded["pipeline"]}
+        if self.recorder is not None:
+            out["recording"] = self.recorder.health()
+        return out
+
+    def close(self) -> None:
+        for r in self.readers:
+            r.stop()
+        if self.recorder is not None:
+            self.recorder.close()
+
+
+class SimulatorEmitter:
+    """Run the simulator and send its sensors as bytes: raw IMU frames and NMEA lines.
+
+    ``imu_write`` / ``nmea_write`` take bytes (``os.write`` on a pty master,
+    ``sock.sendall``, ...); a write that fails (an unplugged line) is counted
+    and the data are lost, as on a real cable. ``speedup`` > 1 runs faster than
+    real time; each IMU frame is written at its own sensor time.
+    """
+
+    def __init__(self, imu_write: Callable[[bytes], Any], nmea_write: Callable[[bytes], Any] | None = None,
+                 scenario: str = "transit", seed: int = 1, speedup: float = 1.0,
+                 block_s: float = 0.05, sensor_time0_s: float = 100.0) -> None:
+        from .sim.simulator import LiveSimulator
+        self.sim = LiveSimulator(scenario, seed=seed)
+        self.imu_write, self.nmea_write = imu_write, nmea_write
+        self.speedup, self.block_s = speedup, block_s
+        self.encoder = ImuFrameEncoder()
+        self.t_offset = sensor_time0_s - self.sim.scenario.t0_s
+        self.frames = self.lines = self.write_errors = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self.run, name="sim-emitter", daemon=True)
+
+    def start(self) -> "SimulatorEmitter":
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+
+    def _send(self, write: Callable[[bytes], Any], data: bytes) -> bool:
+        try:
+            write(data)
+            return True
+        except OSError:
+            self.write_errors += 1
+            return False
+
+    def run(self, duration_s: float | None = None) -> None:
+        wall0, t0 = time.monotonic(), None
+        while not self._stop.is_set():
+            b = self.sim.next_block(self.block_s)
+            t0 = float(b.t[0]) if t0 is None else t0
+            lines = list(b.nmea)
+            for k in range(b.t.size):
+                t = float(b.t[k])
+                self._pace(wall0, t - t0)
+                frame = self.encoder.encode(t + self.t_offset, b.dtheta[k], b.dv[k], float(b.temperature[k]),
+                                            b.mag[k])
+                self.frames += self._send(self.imu_write, frame)
+                while lines and lines[0][0] <= t and self.nmea_write is not None:
+                    self.lines += self._send(self.nmea_write, (lines.pop(0)[1] + "\r\n").encode("ascii"))
+            if duration_s is not None and float(b.t[-1]) - t0 >= duration_s:
+                break
+
+    def _pace(self, wall0: float, dt_sensor: float) -> None:
+        lag = wall0 + dt_sensor / self.speedup - time.monotonic()
+        if lag > 0.0005:
+            self._stop.wait(lag)
+
+
+def fd_writer(fd: int) -> Callable[[bytes], None]:
+    """A writer for :class:`SimulatorEmitter` that writes all of ``data`` to a file descriptor."""
+    def write(data: bytes) -> None:
+        view = memoryview(data)
+        while view:
+            n = os.write(fd, view)
+            view = view[n:]
+    return write

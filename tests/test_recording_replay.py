@@ -1,0 +1,109 @@
+"""Live run on real transports (pty serial IMU at 115200 Bd, 200 Hz + UDP NMEA), raw recording, and
+``seapath replay --recording``: the replayed solution is bit-identical to the live one."""
+from __future__ import annotations
+
+import dataclasses
+import io
+import math
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from seapath import config
+from seapath.daemon import Daemon
+from seapath.io.transports import serial_pair
+from seapath.recording import open_recording, replay_recording
+from seapath.sources import SimulatorEmitter, fd_writer
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def live_config(tmp: Path, imu_path: str, udp_port: int) -> config.Config:
+    return config.from_dict({
+        "input": [
+            {"name": "imu", "kind": "serial", "role": "imu", "path": imu_path, "baud": 115200},
+            {"name": "gnss", "kind": "udp", "role": "gnss", "address": "127.0.0.1", "port": udp_port},
+        ],
+        "output": [{"kind": "file", "path": str(tmp / "out.nmea"), "telegrams": ["GGA", "HDT", "PSXN23"]}],
+        "vessel": {"lever_arm_imu_to_antenna_m": [-10.0, 2.0, -15.0], "initial_latitude_deg": 63.4},
+        "log": {"directory": str(tmp / "logs")},
+    })
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("live")
+    master, slave, path = serial_pair()
+    udp_port = free_udp_port()
+    sensor_s, speedup = 16.0, 4.0
+    daemon = Daemon(live_config(tmp, path, udp_port), duration_s=sensor_s / speedup + 1.5,
+                    stdout=io.StringIO(), stderr=io.StringIO(), stop=threading.Event())
+    thread = threading.Thread(target=daemon.run)
+    thread.start()
+    time.sleep(0.5)                       # the readers open the pty and bind the UDP port
+    os.close(slave)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    emitter = SimulatorEmitter(fd_writer(master), lambda b: tx.sendto(b, ("127.0.0.1", udp_port)), speedup=speedup)
+    emitter.run(duration_s=sensor_s)
+    thread.join(timeout=60)
+    os.close(master)
+    tx.close()
+    return tmp, daemon, emitter
+
+
+def test_replay_of_the_recording_is_bit_identical(live, tmp_path: Path) -> None:
+    tmp, daemon, emitter = live
+    logs = tmp / "logs"
+    live_solution = next(logs.glob("solution-*.csv"))
+    recording = next(logs.glob("recording-*"))
+    assert open_recording(recording).header["config"]["input"][0]["baud"] == 115200
+    replayed = tmp_path / "replayed.csv"
+    report = replay_recording(recording, replayed)
+    assert live_solution.read_bytes() == replayed.read_bytes()
+    a, b = dataclasses.asdict(daemon.snapshot), dataclasses.asdict(report.snapshot)
+    assert a.keys() == b.keys()
+    for key in a:                                      # every float of the last epoch, to the last bit
+        assert repr(a[key]) == repr(b[key]), key       # (repr of a float is exact; nan == nan here)
+    assert report.health["imu"]["frames"] == daemon.health["inputs"]["imu"]["frames"]
+
+
+def test_live_health_counts_every_frame_and_sentence(live) -> None:
+    tmp, daemon, emitter = live
+    h = daemon.health
+    imu = h["inputs"]["imu"]
+    assert imu["frames"]["accepted"] == emitter.frames and imu.get("lost_frames", 0) == 0
+    assert imu["connected"] is False and imu["bytes"] == 45 * emitter.frames
+    assert 0 < imu["latency_jitter_s"] < 0.05 and math.isfinite(imu["clock_offset_s"])
+    gnss = h["inputs"]["gnss"]
+    assert gnss["sentences"]["accepted"] == emitter.lines - gnss["sentences"].get("ignored", 0)
+    assert h["recording"]["bytes_written"] > 45 * emitter.frames and not h["recording"]["disk_full"]
+    assert h["outputs"][f"file {tmp / 'out.nmea'}"]["dropped"] == 0
+    rows = (next((tmp / "logs").glob("solution-*.csv"))).read_text().splitlines()
+    assert len(rows) - 1 == emitter.frames                          # one solution row per IMU frame
+    status = rows[0].split(",").index("status")
+    assert rows[-1].split(",")[status] in ("ALIGNING", "NOMINAL")
+    out = (tmp / "out.nmea").read_bytes()
+    assert out.count(b"$INGGA") > 10 and b"$INGGA,1200" in out       # UTC from the GNSS ZDA/RMC
+
+
+def test_cli_replay_recording(live, tmp_path: Path) -> None:
+    tmp, _, _ = live
+    recording = next((tmp / "logs").glob("recording-*"))
+    out = tmp_path / "cli.csv"
+    r = subprocess.run([sys.executable, "-m", "seapath", "replay", "--recording", str(recording),
+                        "--solution", str(out)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "IMU samples" in r.stderr and out.read_bytes() == next((tmp / "logs").glob("solution-*.csv")).read_bytes()
+    r = subprocess.run([sys.executable, "-m", "seapath", "replay", "--recording", str(recording), "--imu", "x",
+                        "--solution", str(out)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "expected no --imu" in r.stderr
