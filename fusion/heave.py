@@ -147,6 +147,20 @@ def cutoff_ratio(zeta: float) -> float:
     return hi
 
 
+@lru_cache(maxsize=64)
+def noise_factor(zeta: float) -> float:
+    """``K(zeta) = omega_c^3 int_0^inf |G|^2 / omega^4 d omega``: heave noise variance ``S_a / (2 pi) K / omega_c^3``."""
+    w = np.logspace(-4.0, 4.0, 40001)
+    g = _g_continuous(w, 1.0, zeta)               # type: ignore[arg-type]  (vectorised)
+    return float(np.trapezoid(np.abs(g) ** 2 / w**4, w))
+
+
+def error_spectrum(freq_hz: np.ndarray, period_s: float, damping: float) -> np.ndarray:
+    """``|G - 1|^2`` at frequencies ``freq_hz`` [Hz] (> 0): the fraction of heave power the filter gets wrong."""
+    omega_c = 2.0 * math.pi / (cutoff_ratio(damping) * period_s)
+    return np.abs(_g_continuous(2.0 * math.pi * freq_hz, omega_c, damping) - 1.0) ** 2  # type: ignore[arg-type]
+
+
 def frequency_response(wave_period_s: float, period_s: float = 25.0, damping: float = 0.9,
                        dt_s: float | None = None) -> complex:
     """Complex ``G = x_hat / x`` for a sinusoidal heave of ``wave_period_s`` (also ``v_hat / v``).
@@ -230,6 +244,7 @@ class RealtimeHeave:
         self.accel_limit_mps2 = float(accel_limit_mps2)
         self._user_period_s = float(period_s)
         self._ratio = cutoff_ratio(self.damping)
+        self._external_period = False
         self.reset()
 
     # -- public state -------------------------------------------------------------------
@@ -282,6 +297,23 @@ class RealtimeHeave:
         return 2.0 * math.pi * math.sqrt(self._mm2 / self._m0) if self._m0 > 0.0 else math.nan
 
     # -- control ------------------------------------------------------------------------
+    def set_period(self, period_s: float) -> None:
+        """Use the heave period ``period_s`` [s] from now on; the corner follows within ``_TICK_S``.
+
+        For an external period estimate (the delayed-heave auto mode of
+        :class:`seapath.fusion.heave_delayed.AutoPeriod`): the internal auto estimate
+        stops at the first call.
+        """
+        if not 1.0 <= period_s <= 200.0:
+            raise ValueError(f"RealtimeHeave.set_period: expected a number in [1, 200], found {period_s!r}")
+        self._period_s = float(period_s)
+        self._external_period = True
+
+    def restart(self) -> None:
+        """Settle again from the current state (a manoeuvre): short corner, ramp, settling clock."""
+        if self._run_s > _TICK_S:                         # not again while already restarting
+            self._restart()
+
     def reset(self) -> None:
         """Forget everything (state, bias estimate, auto statistics) and settle again."""
         self._period_s = self._user_period_s
@@ -314,7 +346,7 @@ class RealtimeHeave:
 
     def _tick(self) -> None:
         """Every ``_TICK_S`` of data: auto period, ramp corner, settling time."""
-        if self.auto and self._stat_s >= 0.5 * AUTO_WINDOW_S and self._mm2 > 0.0:
+        if self.auto and not self._external_period and self._stat_s >= 0.5 * AUTO_WINDOW_S and self._mm2 > 0.0:
             lo, hi = AUTO_PERIOD_RANGE_S
             target = min(hi, max(lo, AUTO_PERIOD_FACTOR * self.long_period_s))
             self._period_s += (target - self._period_s) * min(1.0, _TICK_S / AUTO_LAG_S)
@@ -393,5 +425,95 @@ class RealtimeHeave:
         if zero:
             self._z = [0.0, 0.0] + self._z[2:]
             self._out = (0.0, 0.0)
-        if self._run_s > _TICK_S:                         # not again while already restarting
-            self._restart()
+        self.restart()
+
+
+TURN_RATE_RAD_S = math.radians(0.3)   # |yaw rate| (5 s mean) above this: turning
+MANOEUVRE_ACCEL_MPS2 = 0.05           # |low-frequency horizontal acceleration| above this: manoeuvring
+TURN_LP_S = 5.0                       # time constant of the yaw-rate mean
+MANOEUVRE_LP_S = 30.0                 # time constant of each of the two acceleration low passes
+
+
+class SurgeSway:
+    """Real-time surge and sway [m] and their rates [m/s] at the IMU point (module docstring filter).
+
+    Definition: the horizontal displacement of the point about its mean track
+    (the path it would follow without wave motion: a straight line at constant
+    velocity, or a point in DP), expressed in the level heading frame: surge +
+    forward along the heading, sway + starboard. Each of the north and east
+    kinematic accelerations ``a_n = f_n`` (gravity has no horizontal component)
+    goes through its own :class:`RealtimeHeave` (same ``G``, period, damping and
+    settling), and the displacement is rotated by the current heading:
+    ``surge = cos(psi) x_N + sin(psi) x_E``, ``sway = -sin(psi) x_N + cos(psi) x_E``.
+    Integrating in the navigation frame keeps a steady course free of the
+    rotating-frame terms; the heading error of the MRU cancels (the same heading
+    rotates ``f`` to ``n`` and back).
+
+    A manoeuvre is low-frequency horizontal acceleration the high pass cannot
+    tell from waves (a 3 deg/s turn at 10 m/s is 0.5 m/s^2 for minutes): while
+    the yaw rate (``TURN_LP_S`` mean) exceeds ``TURN_RATE_RAD_S`` or the
+    horizontal acceleration after two first-order low passes of ``MANOEUVRE_LP_S``
+    exceeds ``MANOEUVRE_ACCEL_MPS2``, both filters are held in their restart gear
+    (short corner, see the module docstring) and ``settled`` is False; it is True
+    again one settling time after the manoeuvre. Tilt errors leak ``g eps`` into
+    the horizontal acceleration (0.05 deg: 9 mm/s^2), which the high pass rejects
+    like a bias when it is slow, so surge and sway are noisier than heave.
+    """
+
+    def __init__(self, period_s: float = 18.0, damping: float = 0.9, max_gap_s: float = 0.1) -> None:
+        self._n = RealtimeHeave(period_s, damping, max_gap_s=max_gap_s)
+        self._e = RealtimeHeave(period_s, damping, max_gap_s=max_gap_s)
+        self._yaw_lp = 0.0
+        self._acc_lp = [0.0, 0.0, 0.0, 0.0]                  # (N, E) after the first, then the second pass
+        self.manoeuvring = False
+
+    @property
+    def settled(self) -> bool:
+        """True when both axes are settled and no manoeuvre is under way."""
+        return self._n.settled and self._e.settled and not self.manoeuvring
+
+    @property
+    def period_s(self) -> float:
+        return self._n.period_s
+
+    def set_period(self, period_s: float) -> None:
+        """Follow the heave period (e.g. the heave filter's auto period)."""
+        self._n.set_period(period_s)
+        self._e.set_period(period_s)
+
+    def update(self, a_north: float, a_east: float, heading: float, yaw_rate: float,
+               dt_s: float) -> tuple[float, float, float, float]:
+        """One sample -> ``(surge, sway, surge_rate, sway_rate)``; NaN without a heading."""
+        x_n, x_e, v_n, v_e = self.update_ne(a_north, a_east, yaw_rate, dt_s)
+        (surge, sway), (surge_rate, sway_rate) = to_heading_frame(x_n, x_e, heading), \
+            to_heading_frame(v_n, v_e, heading)
+        return surge, sway, surge_rate, sway_rate
+
+    def update_ne(self, a_north: float, a_east: float, yaw_rate: float,
+                  dt_s: float) -> tuple[float, float, float, float]:
+        """One sample -> the north and east displacement and rate ``(x_n, x_e, v_n, v_e)`` before the rotation."""
+        x_n, v_n = self._n.update(a_north, dt_s)
+        x_e, v_e = self._e.update(a_east, dt_s)
+        self._detect(a_north, a_east, yaw_rate, dt_s)
+        return x_n, x_e, v_n, v_e
+
+    def _detect(self, a_north: float, a_east: float, yaw_rate: float, dt_s: float) -> None:
+        if math.isfinite(yaw_rate) and dt_s < 1.0:
+            self._yaw_lp += dt_s / TURN_LP_S * (yaw_rate - self._yaw_lp)
+        if math.isfinite(a_north) and math.isfinite(a_east) and dt_s < 1.0:
+            k, lp = dt_s / MANOEUVRE_LP_S, self._acc_lp
+            lp[0] += k * (a_north - lp[0])
+            lp[1] += k * (a_east - lp[1])
+            lp[2] += k * (lp[0] - lp[2])
+            lp[3] += k * (lp[1] - lp[3])
+        self.manoeuvring = (abs(self._yaw_lp) > TURN_RATE_RAD_S
+                            or math.hypot(self._acc_lp[2], self._acc_lp[3]) > MANOEUVRE_ACCEL_MPS2)
+        if self.manoeuvring:
+            self._n.restart()
+            self._e.restart()
+
+
+def to_heading_frame(north: float, east: float, heading: float) -> tuple[float, float]:
+    """``(forward, starboard) = (cos psi n + sin psi e, -sin psi n + cos psi e)``; NaN without a heading."""
+    c, s = math.cos(heading), math.sin(heading)
+    return c * north + s * east, -s * north + c * east

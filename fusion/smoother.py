@@ -74,6 +74,8 @@ class SmootherConfig:
     heading_sigma_default_rad: float = 0.1 * DEG
     heading_sigma_floor_rad: float = 0.01 * DEG
     covariance_every: int = 5                         # marginal covariance every n-th state (cost, P6)
+    max_rejected_fixes: int = 10                      # in a row: the estimate has diverged, restart from GNSS
+    warmup_states: int = 25
 
 
 @dataclass(frozen=True)
@@ -91,6 +93,8 @@ class SmootherEstimate:
     cov_att_n: Array | None     # 3x3 attitude covariance in local NED [rad^2] (None if not computed)
     cov_pos_n: Array | None
     lagged: bool = False
+    healthy: bool = True        # consistent with the latest GNSS fixes (see GnssSmoother.healthy)
+    gnss_age_s: float = 0.0     # time since the last accepted fix: > 0 while coasting through an outage
 
 
 @dataclass
@@ -127,6 +131,8 @@ class GnssSmoother:
         self._lagged: SmootherEstimate | None = None
         self.last_error = ""
         self._last_fix_epoch = -math.inf
+        self.rejected_in_row = 0
+        self._tilt: tuple[float, Array, float] | None = None
 
     # ------------------------------------------------------------------ set-up
     def _new_smoother(self) -> gtsam.IncrementalFixedLagSmoother:
@@ -205,6 +211,16 @@ class GnssSmoother:
         if np.all(np.isfinite(v.vel_n[:2])):
             self._epoch(v.t).vel = v
 
+    def add_tilt(self, t: float, C_nb: Array, sigma_rad: float) -> None:
+        """The MRU's gravity-erected attitude: a roll/pitch measurement for states that coast.
+
+        Without GNSS the graph has only IMU factors and its tilt would drift with the
+        gyro errors; the MRU's direction of gravity (eq. 9, averaged over minutes) stays
+        bounded, so coasting states get it as an ``AttitudeFactorPose3``.
+        """
+        if np.all(np.isfinite(C_nb)) and math.isfinite(sigma_rad):
+            self._tilt = (t, np.asarray(C_nb, dtype=float), max(sigma_rad, 0.02 * DEG))
+
     def add_heading(self, m: Heading) -> None:
         if not math.isfinite(m.heading):
             return
@@ -277,9 +293,14 @@ class GnssSmoother:
         self._add_fix_factor(graph, ep, j, pred, R, t_j)
         self._add_velocity_factor(graph, ep, j, pred, R, u_b, t_j)
         self._add_heading_factors(graph, ep, j, R, t_j)
-        if ep.fix is None:
+        if t_j - self.last_fix_t > 2.0:
             self.counters["coast_states"] += 1
+            self._add_tilt_factor(graph, j, pred, t_j)
         stamps = {X(j): t_j, V(j): t_j, B(j): t_j}
+        if self.rejected_in_row >= self.cfg.max_rejected_fixes:
+            self.counters["divergence_restarts"] = self.counters.get("divergence_restarts", 0) + 1
+            self._restart(keep_attitude=False)
+            return []
         if not self._update(graph, values, stamps):
             self._restart()
             return []
@@ -295,10 +316,15 @@ class GnssSmoother:
             out.append(lagged)
         return out
 
-    def _restart(self) -> None:
-        """After a failed update: a new smoother, initialised again at the next fix (counted)."""
+    def _restart(self, keep_attitude: bool = True) -> None:
+        """A new smoother, initialised again at the next fix (counted).
+
+        After a failed update the last attitude is kept; after a divergence (fixes
+        rejected in a row) the latest attitude given by ``set_initial_attitude`` is used.
+        """
         self.counters["restarts"] = self.counters.get("restarts", 0) + 1
-        if self.nav is not None and self.origin is not None:
+        self.rejected_in_row = 0
+        if keep_attitude and self.nav is not None and self.origin is not None:
             lat, lon, _ = self._to_lla(self.nav.pose().translation())
             C_nb = self._C_n0_n(lat, lon).T @ self.nav.pose().rotation().matrix()
             self._initial_attitude = (C_nb, 1.0 * DEG, 2.0 * DEG)
@@ -347,7 +373,9 @@ class GnssSmoother:
         nis = float(np.sum(innov**2 / (sig**2 + s_pred**2)))
         if nis > self.cfg.gate_sigma**2:
             self.counters["fixes_rejected"] += 1
+            self.rejected_in_row += 1
             return
+        self.rejected_in_row = 0
         graph.add(gtsam.GPSFactorArm(X(j), z, self.lever, self._robust(sig * self._correlation_factor(ep.t))))
         self.last_fix_t = ep.t
 
@@ -384,6 +412,17 @@ class GnssSmoother:
                 self.counters["headings_rejected"] += 1
                 continue
             graph.add(heading_factor(X(j), psi, self._robust(np.array([sig]))))
+
+    def _add_tilt_factor(self, graph: gtsam.NonlinearFactorGraph, j: int, pred: gtsam.NavState, t_j: float) -> None:
+        if self._tilt is None or abs(self._tilt[0] - t_j) > 2.0:
+            return
+        _, C_nb, sig = self._tilt
+        lat, lon, _ = self._to_lla(pred.pose().translation())
+        down_n0 = self._C_n0_n(lat, lon) @ np.array([0.0, 0.0, 1.0])
+        down_b = C_nb.T @ np.array([0.0, 0.0, 1.0])
+        graph.add(gtsam.AttitudeFactorPose3(X(j), gtsam.Unit3(down_n0), gtsam.noiseModel.Isotropic.Sigma(2, sig),
+                                            gtsam.Unit3(down_b)))
+        self.counters["tilt_factors"] = self.counters.get("tilt_factors", 0) + 1
 
     def _heading_n0_offset(self, R_n0b: Array) -> float:
         """Meridian convergence: heading in n0 minus true heading at the current position."""
@@ -426,7 +465,13 @@ class GnssSmoother:
                 pass
         return SmootherEstimate(t=self.times[j], lat=lat, lon=lon, h=h, C_nb=C_n_n0 @ R, vel_n=C_n_n0 @ vel,
                                 accel_bias_b=np.array(bias.accelerometer()), gyro_bias_b=np.array(bias.gyroscope()),
-                                cov_att_n=cov_att, cov_pos_n=cov_pos, lagged=lagged)
+                                cov_att_n=cov_att, cov_pos_n=cov_pos, lagged=lagged, healthy=self.healthy,
+                                gnss_age_s=max(0.0, self.times[j] - self.last_fix_t))
+
+    @property
+    def healthy(self) -> bool:
+        """Past the warm-up and not rejecting the current fixes."""
+        return self.counters["states"] >= self.cfg.warmup_states and self.rejected_in_row == 0
 
     def _lagged_estimate(self) -> SmootherEstimate | None:
         """The oldest state still in the window: smoothed over the whole lag (delayed output)."""

@@ -47,6 +47,12 @@ class ImuSection:
     gyro_bias_instability_deg_per_s: float = _key(0.003, 1e-6, 10.0, doc="bias change over the time below")
     gyro_bias_instability_time_s: float = _key(300.0, 1.0, 1e6)
     gyro_turn_on_bias_deg_per_s: float = _key(0.01, 1e-6, 100.0, doc="initial bias uncertainty, 1 sigma")
+    accel_vrw_m_per_s_per_sqrt_h: float = _key(0.05, 1e-4, 10.0, doc="accelerometer white noise (datasheet "
+                                               "velocity random walk); used by the heave auto mode")
+    accel_bias_instability_mg: float = _key(0.05, 1e-5, 100.0, doc="accelerometer bias change over "
+                                            "gyro_bias_instability_time_s")
+    accel_residual_bias_mg: float = _key(0.5, 1e-4, 100.0, doc="accelerometer bias left after the factory "
+                                         "calibration, 1 sigma (the smoother's prior)")
     max_gap_s: float = _key(0.5, 0.001, 60.0, doc="longer gaps in IMU time restart the coning history")
 
 
@@ -81,7 +87,18 @@ class AidingSection:
 class HeaveSection:
     period_s: float = _key(18.0, 2.0, 60.0, doc="longest wave period held to 5 %; the cut-off is 3.87 times it")
     damping: float = _key(0.9, 0.6, 1.2, doc="damping of the three filter sections")
-    auto: bool = _key(False, doc="adapt the period to the dominant (long) wave period")
+    auto: bool = _key(False, doc="adapt the period to the sea: least predicted error from the delayed-heave "
+                      "spectrum and the accelerometer noise")
+    delayed_heave_delay_s: float = _key(150.0, 60.0, 600.0, doc="delay of the two-sided (delayed) heave; "
+                                        "periods up to about delay / 5.5 are kept to 1 %")
+    divergence_limit_m: float = _key(0.25, 0.01, 10.0, doc="alarm when the RMS of real-time minus delayed "
+                                     "heave (60 s window) exceeds this")
+
+
+@dataclass(frozen=True)
+class MonitoringPointSection:
+    name: str = _key("", doc="column prefix in the solution file: a letter, then letters, digits or _")
+    lever_arm_imu_to_point_m: tuple = _key((0.0, 0.0, 0.0), -200.0, 200.0, doc="IMU to the point, body FRD")
 
 
 @dataclass(frozen=True)
@@ -93,15 +110,77 @@ class SourceSection:
     speedup: float = _key(1.0, 0.01, 10000.0, doc="with realtime: simulated seconds per wall second")
 
 
+_PARITY = ("none", "even", "odd", "mark", "space")
+_FLOW = ("none", "rtscts", "xonxoff")
+
+
+@dataclass(frozen=True)
+class InputSection:
+    name: str = _key("", doc="name in logs, health and the recording; empty: kind-role-index")
+    kind: str = _key("serial", choices=("serial", "udp", "tcp_client", "tcp_server", "file"))
+    role: str = _key("gnss", choices=("imu", "gnss", "heading", "speedlog", "magnetometer"))
+    protocol: str = _key("auto", choices=("auto", "nmea", "imu_frame"),
+                         doc="auto: imu_frame for imu/magnetometer, nmea otherwise")
+    path: str = _key("", doc="serial device (e.g. /dev/serial/by-id/...) or file")
+    baud: int = _key(115200, 50, 4000000, doc="serial")
+    data_bits: int = _key(8, 5, 8, doc="serial")
+    parity: str = _key("none", choices=_PARITY, doc="serial")
+    stop_bits: int = _key(1, 1, 2, doc="serial")
+    flow_control: str = _key("none", choices=_FLOW, doc="serial")
+    pps_line: str = _key("none", choices=("none", "dcd", "cts", "dsr", "ri"),
+                         doc="serial gnss: modem line wired to the receiver's 1PPS")
+    pps_edge: str = _key("rising", choices=("rising", "falling"), doc="edge that marks the UTC second")
+    address: str = _key("127.0.0.1", doc="tcp_client: sensor host; udp, tcp_server: bind address")
+    port: int = _key(0, 0, 65535, doc="udp, tcp_client, tcp_server")
+    multicast_group: str = _key("", doc="udp: join this multicast group (e.g. 239.192.0.4 for -450 NAVD)")
+    multicast_interface: str = _key("127.0.0.1", doc="udp multicast: address of the interface to join on")
+    follow: bool = _key(False, doc="file: wait for more data at the end (tail -f)")
+    rate_bytes_per_s: float = _key(0.0, 0.0, 1e9, doc="file: pace the reading; 0: as fast as the queue takes")
+    reconnect_interval_s: float = _key(0.25, 0.05, 60.0, doc="serial, tcp_client: retry period after an error")
+    queue_chunks: int = _key(4096, 16, 1000000, doc="bounded queue between reader thread and loop")
+
+
+@dataclass(frozen=True)
+class RecordingSection:
+    enabled: bool = _key(True, doc="record every configured input raw under [log] directory")
+    max_file_bytes: int = _key(64 * 2**20, 4096, 2**40, doc="rotate the recording file at this size")
+    max_total_bytes: int = _key(2 * 2**30, 8192, 2**50,
+                                doc="oldest recording files are deleted beyond this total")
+    flush_interval_s: float = _key(1.0, 0.05, 1.0, doc="write to disk at least this often")
+    max_buffer_bytes: int = _key(16 * 2**20, 4096, 2**34,
+                                 doc="memory held while the disk is slow; beyond it data is dropped")
+
+
 @dataclass(frozen=True)
 class OutputSection:
-    kind: str = _key("stdout", choices=("stdout", "file", "udp"))
+    kind: str = _key("stdout", choices=("stdout", "file", "udp", "serial", "tcp_server", "iec450"))
     telegrams: tuple = _key(("GGA", "RMC", "VTG", "HDT", "ZDA", "PSXN20", "PSXN23"))
     rate_hz: float = _key(20.0, 0.01, 200.0)
+    low_rate_telegrams: tuple = _key((), doc="telegrams sent at low_rate_hz instead of rate_hz")
+    low_rate_hz: float = _key(1.0, 0.01, 200.0)
     talker: str = _key("IN")
-    path: str = _key("", doc="file outputs")
-    address: str = _key("127.0.0.1", doc="udp outputs")
+    invalid_data: str = _key("flag", choices=("flag", "omit"),
+                             doc="flag: send each telegram's invalid form; omit: send nothing")
+    roll_definition: str = _key("tss", choices=("tss", "euler"),
+                                doc="TSS1, EM1000, EM3000 roll: tss = asin(sin roll cos pitch)")
+    pashr_heave_positive: str = _key("up", choices=("up", "down"), doc="PASHR heave sign (undocumented)")
+    path: str = _key("", doc="file outputs; serial device")
+    address: str = _key("127.0.0.1", doc="udp: destination; tcp_server: bind address")
     port: int = _key(0, 0, 65535)
+    broadcast: bool = _key(False, doc="udp: allow a broadcast destination address")
+    baud: int = _key(115200, 50, 4000000, doc="serial")
+    data_bits: int = _key(8, 5, 8, doc="serial")
+    parity: str = _key("none", choices=_PARITY, doc="serial")
+    stop_bits: int = _key(1, 1, 2, doc="serial")
+    flow_control: str = _key("none", choices=_FLOW, doc="serial")
+    queue_telegrams: int = _key(1000, 1, 1000000, doc="serial: telegrams held while the line is slow")
+    max_clients: int = _key(16, 1, 1024, doc="tcp_server")
+    client_buffer_bytes: int = _key(65536, 256, 2**30,
+                                    doc="tcp_server: a client further behind than this is dropped")
+    sfi: str = _key("IN0001", doc="iec450: System Function ID in the TAG block s:")
+    iec450_group: str = _key("", doc="iec450: force one transmission group (e.g. NAVD); empty: by talker")
+    multicast_interface: str = _key("127.0.0.1", doc="iec450: address of the -450 network interface")
+    multicast_ttl: int = _key(1, 0, 255, doc="iec450")
 
 
 @dataclass(frozen=True)
@@ -113,21 +192,41 @@ class LogSection:
 
 
 @dataclass(frozen=True)
+class SmootherSection:
+    enabled: bool = _key(True, doc="GNSS factor-graph smoother (needs GNSS aiding)")
+    lag_s: float = _key(10.0, 1.0, 120.0, doc="fixed lag; the delayed output is smoothed over it")
+    noise_inflation: float = _key(1.5, 1.0, 10.0, doc="factor on the IMU white-noise densities")
+    gate_sigma: float = _key(6.0, 2.0, 100.0, doc="innovation gate for fixes, velocities, headings")
+    huber_k: float = _key(2.0, 0.5, 20.0, doc="Huber kernel threshold on the whitened error")
+    gnss_position_correlation_s: float = _key(60.0, 0.0, 3600.0, doc="GNSS position error correlation time; "
+                                              "fixes are de-weighted by sqrt(2 tau rate)")
+
+
+@dataclass(frozen=True)
 class Config:
     vessel: VesselSection = field(default_factory=VesselSection)
     imu: ImuSection = field(default_factory=ImuSection)
     mru: MruSection = field(default_factory=MruSection)
     aiding: AidingSection = field(default_factory=AidingSection)
     heave: HeaveSection = field(default_factory=HeaveSection)
+    smoother: SmootherSection = field(default_factory=SmootherSection)
     source: SourceSection = field(default_factory=SourceSection)
+    input: tuple = field(default_factory=tuple)
+    recording: RecordingSection = field(default_factory=RecordingSection)
     output: tuple = field(default_factory=lambda: (OutputSection(),))
     log: LogSection = field(default_factory=LogSection)
+    monitoring_point: tuple = field(default_factory=tuple)
     path: str = ""
 
 
 _SECTIONS = {f.name: f for f in dataclasses.fields(Config) if f.name != "path"}
 _SECTION_TYPES = {"vessel": VesselSection, "imu": ImuSection, "mru": MruSection, "aiding": AidingSection,
-                  "heave": HeaveSection, "source": SourceSection, "output": OutputSection, "log": LogSection}
+                  "heave": HeaveSection, "smoother": SmootherSection, "source": SourceSection, "output": OutputSection, "log": LogSection,
+                  "monitoring_point": MonitoringPointSection, "input": InputSection,
+                  "recording": RecordingSection}
+_ARRAYS = ("input", "output")
+MAX_MONITORING_POINTS = 4
+_RESERVED_POINT_NAMES = ("cg", "imu")
 
 
 def _convert(section: str, key: str, value: Any, f: dataclasses.Field, typ: Any) -> Any:
@@ -200,12 +299,31 @@ def from_dict(data: dict, path: str = "") -> Config:
     for name, table in data.items():
         if name not in _SECTIONS:
             raise ConfigError(f"[{name}]: unknown section (known: {', '.join(_SECTIONS)})")
-        if name == "output":
+        if name in _ARRAYS:
             tables = table if isinstance(table, list) else [table]
-            sections[name] = tuple(_section(name, t, OutputSection) for t in tables)
+            sections[name] = tuple(_section(name, t, _SECTION_TYPES[name]) for t in tables)
+        elif name == "monitoring_point":
+            sections[name] = _monitoring_points(table)
         else:
             sections[name] = _section(name, table, _SECTION_TYPES[name])
     return Config(path=path, **sections)
+
+
+def _monitoring_points(table: Any) -> tuple:
+    """``[[monitoring_point]]`` tables: at most four, each with a distinct, column-safe name."""
+    tables = table if isinstance(table, list) else [table]
+    if len(tables) > MAX_MONITORING_POINTS:
+        raise ConfigError(f"[[monitoring_point]]: expected at most {MAX_MONITORING_POINTS}, found {len(tables)}")
+    points = tuple(_section("monitoring_point", t, MonitoringPointSection) for t in tables)
+    seen: set[str] = set()
+    for p in points:
+        ok = p.name[:1].isascii() and p.name[:1].isalpha() and all(c.isascii() and (c.isalnum() or c == "_")
+                                                                     for c in p.name)
+        if not ok or p.name.lower() in _RESERVED_POINT_NAMES or p.name in seen:
+            raise ConfigError(f"[[monitoring_point]] name: expected a distinct name of letters, digits and _ "
+                              f"starting with a letter, not {', '.join(_RESERVED_POINT_NAMES)}; found {p.name!r}")
+        seen.add(p.name)
+    return points
 
 
 def load(path: str | Path | None) -> Config:
@@ -274,6 +392,18 @@ def mru_config(cfg: Config, calibration: Any = None) -> Any:
     )
 
 
+def motion_config(cfg: Config) -> Any:
+    """Configuration of the surge/sway, delayed-heave and monitoring-point engine, in SI units."""
+    from .fusion.lever import MotionConfig
+
+    h = cfg.heave
+    points = (("cg", tuple(cfg.vessel.lever_arm_imu_to_cg_m)),
+              *((p.name, tuple(p.lever_arm_imu_to_point_m)) for p in cfg.monitoring_point))
+    return MotionConfig(period_s=h.period_s, damping=h.damping, auto=h.auto,
+                        accel_vrw_mps_sqrt_s=cfg.imu.accel_vrw_m_per_s_per_sqrt_h / 60.0,
+                        delay_s=h.delayed_heave_delay_s, divergence_limit_m=h.divergence_limit_m, points=points)
+
+
 def _toml_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
@@ -295,8 +425,16 @@ def default_toml() -> str:
     for name, f in _SECTIONS.items():
         cls = _SECTION_TYPES[name]
         value = getattr(defaults, name)
-        inst = value[0] if name == "output" else value
-        out.append(f"[[{name}]]" if name == "output" else f"[{name}]")
+        listed = name in ("output", "monitoring_point", "input")
+        inst = (value[0] if value else cls()) if listed else value
+        lead = "" if inst is value or value else "# "       # an empty list: a commented example
+        if lead and name == "input":
+            out.append("# Sensor inputs: none by default (then the [source] simulator runs); "
+                       "each a table like this one:")
+        elif lead:
+            out.append(f"# Up to {MAX_MONITORING_POINTS} points (for example a transducer or a crane tip), "
+                       "each a table like this one:")
+        out.append(lead + (f"[[{name}]]" if listed else f"[{name}]"))
         for fld in dataclasses.fields(cls):
             meta = fld.metadata
             notes = [meta["doc"]] if meta.get("doc") else []
@@ -305,6 +443,6 @@ def default_toml() -> str:
             if meta.get("choices"):
                 notes.append("one of " + ", ".join(meta["choices"]))
             comment = f"    # {'; '.join(notes)}" if notes else ""
-            out.append(f"{fld.name} = {_toml_value(getattr(inst, fld.name))}{comment}")
+            out.append(f"{lead}{fld.name} = {_toml_value(getattr(inst, fld.name))}{comment}")
         out.append("")
     return "\n".join(out)

@@ -77,6 +77,8 @@ def dispatch(sm: GnssSmoother, kind: str, payload: tuple) -> list[SmootherEstima
         sm.add_heading(payload[0])
     elif kind == "init":
         sm.set_initial_attitude(*payload)
+    elif kind == "tilt":
+        sm.add_tilt(*payload)
     return []
 
 
@@ -190,6 +192,9 @@ class GnssAiding:
         self.delayed: list[SmootherEstimate] = []
         self.last: SmootherEstimate | None = None
         self._initialised = False
+        self._t_init = -math.inf
+        self._t_tilt = -math.inf
+        self.max_coast_feedback_s = 2.0
         self._cov_att = np.eye(3) * (0.05 * DEG) ** 2
         self.counters = {"smoother_estimates": 0, "smoother_feedback": 0}
 
@@ -216,12 +221,18 @@ class GnssAiding:
         self.history.add(t, mb)
         if not self.mru.levelled or mb.dtheta_b is None:
             return
-        if not self._initialised:
+        if not self._initialised or t[-1] - self._t_init > 10.0:
+            # the attitude prior for the first state and for restarts after a divergence
             sig = self.mru.kf.sigma_attitude
             s_head = float(sig[2]) if self.mru.heading_known else 3.0
             self.link.send("init", _dcm(self.mru.q), max(float(max(sig[0], sig[1])), 0.5 * DEG), s_head)
-            self._initialised = True
+            self._initialised, self._t_init = True, float(t[-1])
         self.link.send("imu", np.asarray(t), np.asarray(mb.dtheta_b), np.asarray(mb.dv_b))
+        if t[-1] - self._t_tilt >= 1.0 and t[-1] > self.mru.external_until:
+            # the MRU erects on gravity by itself (no fresh feedback): its tilt bounds the coasting graph
+            sig = self.mru.kf.sigma_attitude
+            self.link.send("tilt", float(t[-1]), _dcm(self.mru.q), float(max(sig[0], sig[1])))
+            self._t_tilt = float(t[-1])
         self.apply(self.link.poll(), float(t[-1]))
 
     def on_fix(self, fix: GnssFix) -> None:
@@ -246,20 +257,24 @@ class GnssAiding:
                 self.delayed.append(e)
                 continue
             self.counters["smoother_estimates"] += 1
+            if not e.healthy:
+                self.counters["smoother_unhealthy"] = self.counters.get("smoother_unhealthy", 0) + 1
+                continue
             if e.cov_att_n is not None:
                 self._cov_att = e.cov_att_n
             C_mru = self.history.at(e.t)
-            if C_mru is None:
-                continue
-            dR = e.C_nb @ C_mru.T
-            eps = rotation.quat_to_rotvec(rotation.dcm_to_quat(dR))
-            self.mru.apply_external_attitude(eps, self._cov_att, e.gyro_bias_b, e.accel_bias_b, t_now)
-            self.history.corrected(t_now, dR)
+            if C_mru is not None and e.gnss_age_s <= self.max_coast_feedback_s:
+                # attitude and biases only while GNSS constrains them: through an outage the
+                # MRU's own gravity erection carries roll and pitch, with the last biases
+                dR = e.C_nb @ C_mru.T
+                eps = rotation.quat_to_rotvec(rotation.dcm_to_quat(dR))
+                self.mru.apply_external_attitude(eps, self._cov_att, e.gyro_bias_b, e.accel_bias_b, t_now)
+                self.history.corrected(t_now, dR)
+                self.counters["smoother_feedback"] += 1
             sig_h = math.nan if e.cov_pos_n is None else math.sqrt(e.cov_pos_n[0, 0] + e.cov_pos_n[1, 1])
             self.nav.set_state(e.t, e.lat, e.lon, e.h, e.vel_n, sig_h)
             self.mru.set_velocity(tuple(e.vel_n))
             self.mru.set_position(e.lat, e.h)
-            self.counters["smoother_feedback"] += 1
             self.last = e
 
     def take_delayed(self) -> list[SmootherEstimate]:

@@ -19,6 +19,8 @@ from numpy.typing import NDArray
 
 from . import config as config_mod
 from .fusion.heave import RealtimeHeave
+from .gnss_aiding import GnssAiding, make_link
+from .fusion.lever import MotionBlock, MotionPoints, snapshot_values
 from .fusion.mru import NOMINAL, Mru
 from .fusion.navigator import QUALITY_DR, QUALITY_NONE, PositionTracker
 from .fusion.strapdown import rotate
@@ -64,12 +66,15 @@ class SolutionBlock:
     sigma_h: Array
     quality: Array            # GGA quality
     status: list[str]
+    motion: MotionBlock | None = None   # surge/sway, delayed heave, CG and monitoring points
 
     @staticmethod
     def concat(blocks: list["SolutionBlock"]) -> "SolutionBlock":
-        names = [f for f in SolutionBlock.__dataclass_fields__ if f != "status"]
+        names = [f for f in SolutionBlock.__dataclass_fields__ if f not in ("status", "motion")]
         parts = {n: np.concatenate([getattr(b, n) for b in blocks]) for n in names}
-        return SolutionBlock(status=[s for b in blocks for s in b.status], **parts)
+        motion = [b.motion for b in blocks if b.motion is not None]
+        return SolutionBlock(status=[s for b in blocks for s in b.status], **parts,
+                             motion=MotionBlock.concat(motion) if len(motion) == len(blocks) else None)
 
 
 @dataclass
@@ -99,13 +104,23 @@ class Snapshot:
     hdop: float = math.nan
     utc: float = math.nan
     counters: dict = field(default_factory=dict)
+    surge: float = math.nan
+    sway: float = math.nan
+    surge_sway_settled: bool = False
+    heave_period_s: float = math.nan
+    delayed_t: float = math.nan           # epoch of the delayed values (t - delay)
+    delayed_heave: float = math.nan
+    delayed_heave_rate: float = math.nan
+    heave_divergence_m: float = math.nan
+    heave_divergence_alarm: bool = False
+    points: dict = field(default_factory=dict)   # name -> {"heave": ..., "lat": ...} (fusion.lever.snapshot_values)
 
 
 class Processor:
     """MRU core + heave + position tracker, fed in time order (see module doc)."""
 
     def __init__(self, cfg: config_mod.Config, calibration: Any = None,
-                 aiding: Iterable[str] | None = None) -> None:
+                 aiding: Iterable[str] | None = None, smoother: str = "inline") -> None:
         self.cfg = cfg
         self.aiding = frozenset(AIDING if aiding is None else aiding)
         unknown = self.aiding - set(AIDING)
@@ -118,6 +133,7 @@ class Processor:
                        use_magnetometer=mcfg.use_magnetometer and "magnetic" in self.aiding)
         self.mru = Mru(mcfg)
         self.heave = RealtimeHeave(period_s=cfg.heave.period_s, damping=cfg.heave.damping, auto=cfg.heave.auto)
+        self.motion = MotionPoints(config_mod.motion_config(cfg), self.heave)
         self.nav = PositionTracker(tuple(cfg.vessel.lever_arm_imu_to_antenna_m), cfg.aiding.gnss_timeout_s,
                                    cfg.aiding.dead_reckoning_limit_s)
         self.nav.geoid_sep_m = cfg.aiding.geoid_separation_m
@@ -133,6 +149,9 @@ class Processor:
         self._aiding_of = {GnssFix: "gnss", GnssVelocity: "gnss", CourseOverGround: "gnss",
                            Heading: "heading", SpeedLog: "speedlog"}
         self._last_rate_b: Array | None = None
+        self.gnss: GnssAiding | None = None
+        if "gnss" in self.aiding and cfg.smoother.enabled and smoother != "off":
+            self.gnss = GnssAiding(make_link(GnssAiding.config(cfg), smoother), self.mru, self.nav)
 
     # ---------------------------------------------------------------- public
     def push(self, imu: ImuArrays, events: Iterable[Any] = ()) -> SolutionBlock:
@@ -178,20 +197,28 @@ class Processor:
         return _dcm(self.mru.q)
 
     def _on_fix(self, fix: GnssFix) -> None:
+        if self.gnss is not None:
+            self.gnss.on_fix(fix)
         self.nav.add_fix(fix, self._C_nb())
         self.mru.set_position(fix.lat, fix.h)
 
     def _on_velocity(self, v: GnssVelocity) -> None:
+        if self.gnss is not None:
+            self.gnss.on_velocity(v)
         self.nav.add_velocity(v, self._C_nb(), self._last_rate_b)
         self.mru.set_velocity(tuple(self.nav.vel_n))
 
     def _on_course(self, c: CourseOverGround) -> None:
+        if self.gnss is not None:
+            self.gnss.on_course(c)
         self.nav.add_course(c)
         self.mru.add_course(c)
         if self.nav.vel_known:
             self.mru.set_velocity(tuple(self.nav.vel_n))
 
     def _on_heading(self, h: Heading) -> None:
+        if self.gnss is not None and not h.source.startswith(("HE", "HC", "HN")):   # GNSS heading only
+            self.gnss.on_heading(h)
         self.mru.add_heading(h)
 
     def _on_speedlog(self, s: SpeedLog) -> None:
@@ -205,22 +232,39 @@ class Processor:
         self.utc_offset = off
 
     # ---------------------------------------------------------------- IMU
+    MAX_BLOCK_S = 0.25      # feedback and position anchoring at least this often, whatever the input chunking
+
     def _run_imu(self, imu: ImuArrays) -> SolutionBlock:
+        """Process a segment without aiding records, in pieces of at most ``MAX_BLOCK_S``."""
+        n = imu.t.size
+        if n < 2 or imu.t[-1] - imu.t[0] <= self.MAX_BLOCK_S:
+            return self._run_segment(imu)
+        edges = np.searchsorted(imu.t, np.arange(imu.t[0] + self.MAX_BLOCK_S, imu.t[-1], self.MAX_BLOCK_S),
+                                side="right")
+        cuts = [0, *sorted(set(int(e) for e in edges if 0 < e < n)), n]
+        return SolutionBlock.concat([self._run_segment(imu.slice(a, b)) for a, b in zip(cuts[:-1], cuts[1:])])
+
+    def _run_segment(self, imu: ImuArrays) -> SolutionBlock:
         mag = imu.mag if "magnetic" in self.aiding else None
         mb = self.mru.add_imu_block(imu.t, imu.dtheta, imu.dv, imu.temperature, mag)
+        if self.gnss is not None:
+            self.gnss.on_imu(imu.t, mb)
         nb = self.nav.propagate(imu.t, self.mru.euler()[2] if self.mru.levelled else math.nan)
         if not self.nav.gnss_ok(float(imu.t[-1])) and nb.quality.size and nb.quality[-1] == QUALITY_DR:
             self.mru.set_velocity(tuple(self.nav.vel_n))
         heave, heave_rate = self._heave(imu.t, mb.a_down)
+        motion = self.motion.update(imu.t, mb.roll, mb.pitch, mb.heading, mb.rate_b, mb.f_n, mb.a_down, heave,
+                                    heave_rate, nb.lat, nb.lon, nb.h, nb.vel_n)
         n = imu.t.size
         sig = np.tile(np.sqrt(np.diag(self.mru.attitude_covariance())), (n, 1))
         status = [LEVELLING if not math.isfinite(r) else s for r, s in zip(mb.roll, mb.status)]
         if n:
             self._last_rate_b = mb.rate_b[-1]
         block = SolutionBlock(t=imu.t, lat=nb.lat, lon=nb.lon, h=nb.h, vel_n=nb.vel_n, roll=mb.roll,
-                              pitch=mb.pitch, heading=mb.heading, heave=heave, heave_rate=heave_rate,
+                              pitch=mb.pitch, heading=mb.heading, heave=motion.heave,
+                              heave_rate=motion.heave_rate,
                               rate_b=mb.rate_b, sigma_att=sig, sigma_h=nb.sigma_h, quality=nb.quality,
-                              status=status)
+                              status=status, motion=motion)
         self._snap(block)
         return block
 
@@ -253,6 +297,8 @@ class Processor:
         s.nsat, s.hdop = self.nav.nsat, self.nav.hdop
         s.utc = s.t + self.utc_offset
         s.counters = {**self.counters, **self.mru.counters}
+        for key, value in snapshot_values(b.motion).items():
+            setattr(s, key, value)
 
 
     def _log_transition(self, old: str, new: str, t: float) -> None:

@@ -10,6 +10,22 @@ about north, east and down in degrees (about the body axes for small tilts);
 ``sigma_horizontal`` is the horizontal position 1-sigma [m]; ``quality`` is the GGA
 quality (0 invalid, 1/2/4/5 GNSS, 6 dead reckoning); ``status`` is the attitude
 state (LEVELLING, ALIGNING, NOMINAL). Unknown values are empty fields.
+
+Then the motion columns (:mod:`seapath.fusion.lever`; metres, m/s, seconds; heave + down)::
+
+    surge,sway,heave_period,heave_settled,surge_sway_settled,heave_adaptive,
+    delayed_t,delayed_heave,delayed_heave_rate,delayed_surge,delayed_sway,
+    heave_divergence,heave_divergence_alarm
+
+``surge``/``sway`` at the IMU (+ forward, + starboard, level heading frame);
+``heave_period`` the complementary filter's heave period; the flags are 0/1;
+``delayed_*`` refer to the epoch ``delayed_t`` (= ``t`` minus the configured
+delay), not to ``t``; ``heave_divergence`` is the RMS of real-time minus delayed
+heave at ``delayed_t``. Last, per point (``cg`` first, then each
+``[[monitoring_point]]`` by name): ``<name>_heave, <name>_heave_rate,
+<name>_surge, <name>_sway, <name>_delayed_heave, <name>_delayed_heave_rate,
+<name>_vn, <name>_ve, <name>_vd, <name>_lat, <name>_lon, <name>_h``
+(degrees for lat/lon). :data:`COLUMNS` is the header with no monitoring point.
 """
 from __future__ import annotations
 
@@ -19,12 +35,46 @@ from typing import TextIO
 
 import numpy as np
 
+from .fusion.lever import POINT_QUANTITIES, MotionBlock, point_columns
 from .processor import SolutionBlock
 
-COLUMNS = ("t", "lat", "lon", "h", "vn", "ve", "vd", "roll", "pitch", "heading", "heave", "heave_rate",
-           "sigma_roll", "sigma_pitch", "sigma_heading", "sigma_horizontal", "quality", "status")
+BASE_COLUMNS = ("t", "lat", "lon", "h", "vn", "ve", "vd", "roll", "pitch", "heading", "heave", "heave_rate",
+                "sigma_roll", "sigma_pitch", "sigma_heading", "sigma_horizontal", "quality", "status")
 _FORMATS = ("%.5f", "%.9f", "%.9f", "%.3f", "%.4f", "%.4f", "%.4f", "%.5f", "%.5f", "%.5f", "%.4f", "%.4f",
             "%.5f", "%.5f", "%.5f", "%.3f")
+MOTION_COLUMNS = (("surge", "%.4f"), ("sway", "%.4f"), ("heave_period", "%.2f"), ("heave_settled", "%d"),
+                  ("surge_sway_settled", "%d"), ("heave_adaptive", "%d"), ("delayed_t", "%.5f"),
+                  ("delayed_heave", "%.4f"), ("delayed_heave_rate", "%.4f"), ("delayed_surge", "%.4f"),
+                  ("delayed_sway", "%.4f"), ("heave_divergence", "%.4f"), ("divergence_alarm", "%d"))
+_POINT_FORMATS = dict.fromkeys(POINT_QUANTITIES, "%.4f") | {"lat": "%.9f", "lon": "%.9f", "h": "%.3f"}
+
+
+def motion_header(names: tuple[str, ...] = ("cg",)) -> tuple[str, ...]:
+    """The motion columns for points ``names`` (``divergence_alarm`` is written as ``heave_divergence_alarm``)."""
+    head = tuple("heave_divergence_alarm" if n == "divergence_alarm" else n for n, _ in MOTION_COLUMNS)
+    return head + tuple(f"{p}_{q}" for p in names for q in POINT_QUANTITIES)
+
+
+COLUMNS = BASE_COLUMNS + motion_header()
+
+
+def _motion_fields(mb: MotionBlock | None, n: int, names: tuple[str, ...]) -> list[list[str]]:
+    """The motion columns of ``n`` rows as text (empty fields without a motion block)."""
+    if mb is None:
+        return [[""] * (len(MOTION_COLUMNS) + len(names) * len(POINT_QUANTITIES)) for _ in range(n)]
+    deg = 180.0 / math.pi
+    cols, fmts = [], []
+    for name, fmt in MOTION_COLUMNS:
+        cols.append(np.asarray(getattr(mb, name), dtype=float))
+        fmts.append(fmt)
+    per_point = point_columns(mb)
+    for p in names:
+        for q in POINT_QUANTITIES:
+            col = per_point[f"{p}_{q}"]
+            cols.append(col * deg if q in ("lat", "lon") else col)
+            fmts.append(_POINT_FORMATS[q])
+    table = np.column_stack(cols).tolist() if cols else [[] for _ in range(n)]
+    return [[("" if not math.isfinite(x) else f % x) for f, x in zip(fmts, row)] for row in table]
 
 
 class SolutionWriter:
@@ -34,19 +84,26 @@ class SolutionWriter:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._f: TextIO = open(self.path, "w", encoding="ascii", newline="\n")
-        self._f.write(",".join(COLUMNS) + "\n")
+        self._names: tuple[str, ...] | None = None     # point names: the header is written with the first block
         self.rows = 0
+
+    def _header(self, names: tuple[str, ...]) -> None:
+        if self._names is None:
+            self._names = names
+            self._f.write(",".join(BASE_COLUMNS + motion_header(names)) + "\n")
 
     def write(self, b: SolutionBlock) -> None:
         deg = 180.0 / math.pi
         cols = np.column_stack([b.t, b.lat * deg, b.lon * deg, b.h, b.vel_n, b.roll * deg, b.pitch * deg,
                                 b.heading * deg, b.heave, b.heave_rate, b.sigma_att * deg, b.sigma_h])
+        self._header(b.motion.names if b.motion is not None else ("cg",))
+        motion = _motion_fields(b.motion, b.t.size, self._names or ())
         lines = []
-        for row, q, st in zip(cols.tolist(), b.quality.tolist(), b.status):
+        for row, q, st, extra in zip(cols.tolist(), b.quality.tolist(), b.status, motion):
             fields = [("" if not math.isfinite(x) else fmt % x) for fmt, x in zip(_FORMATS, row)]
             fields.append(str(q))
             fields.append(st)
-            lines.append(",".join(fields))
+            lines.append(",".join(fields + extra))
         if lines:
             self._f.write("\n".join(lines) + "\n")
         self.rows += len(lines)
@@ -56,6 +113,7 @@ class SolutionWriter:
 
     def close(self) -> None:
         if not self._f.closed:
+            self._header(("cg",))                    # an empty solution still has its header
             self._f.close()
 
     def __enter__(self) -> "SolutionWriter":

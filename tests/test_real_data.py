@@ -10,11 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from seapath import config
 from seapath.io import textfiles
 from seapath.replay import ReplayInputs, run_replay
 from seapath.solution import read_solution
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "gnss_imu_drive"
+CONFIG = Path(__file__).resolve().parents[1] / "config" / "examples" / "gnss_imu_drive.toml"
 pytestmark = pytest.mark.skipif(not (DATA / "imu.txt").exists(), reason=f"dataset not found at {DATA}")
 LEVER = (0.0, -0.05, 0.0)
 
@@ -23,8 +25,17 @@ LEVER = (0.0, -0.05, 0.0)
 def replayed(tmp_path_factory):
     out = tmp_path_factory.mktemp("drive") / "solution.csv"
     rep = run_replay(ReplayInputs(str(DATA / "imu.txt"), gnss=str(DATA / "gnss.txt"),
-                                  gnss_vel=str(DATA / "gnss_vel.txt")), out, lever_arm_antenna=LEVER, progress=False)
+                                  gnss_vel=str(DATA / "gnss_vel.txt")), out, config.load(CONFIG),
+                     lever_arm_antenna=LEVER, progress=False)
     return rep, read_solution(out)
+
+
+def _horizontal_error_at_fixes(sol, gnss):
+    idx = np.minimum(np.searchsorted(sol["t"], gnss.t), len(sol["t"]) - 1)
+    ok = np.abs(sol["t"][idx] - gnss.t) < 0.006
+    dn = (np.radians(sol["lat"][idx[ok]]) - gnss.lat[ok]) * 6.371e6
+    de = (np.radians(sol["lon"][idx[ok]]) - gnss.lon[ok]) * 6.371e6 * np.cos(gnss.lat[ok])
+    return gnss.t[ok], np.hypot(dn, de)
 
 
 def test_real_replay_runs_at_the_data_rate(replayed):
@@ -43,14 +54,14 @@ def test_levelling_on_real_data_finds_the_mounting_tilt(replayed):
     assert np.nanmean(sol["pitch"][static]) == pytest.approx(-6.68, abs=0.3)
 
 
-def test_position_follows_rtk_at_the_fix_epochs(replayed):
+def test_smoothed_position_follows_rtk(replayed):
+    """With the smoother the position is an estimate, not the fix passed through: it stays
+    within decimetres of the RTK fixes (measured median 0.23 m; the dataset README notes the
+    IMU time tags may lag 30-50 ms, 0.4 m at 10 m/s)."""
     _, sol = replayed
-    gnss = textfiles.read_gnss_positions(DATA / "gnss.txt")
-    idx = np.searchsorted(sol["t"], gnss.t)
-    ok = (idx < len(sol["t"])) & (np.abs(sol["t"][np.minimum(idx, len(sol["t"]) - 1)] - gnss.t) < 0.006)
-    lat = np.radians(sol["lat"][idx[ok]])
-    dn = (lat - gnss.lat[ok]) * 6.37e6
-    assert np.nanmax(np.abs(dn)) < 0.15        # 5 cm lever arm and <= 1 sample of motion at the fix epoch
+    _, err = _horizontal_error_at_fixes(sol, textfiles.read_gnss_positions(DATA / "gnss.txt"))
+    assert np.nanmedian(err) < 0.5
+    assert np.nanpercentile(err, 95) < 2.0
 
 
 def test_withheld_gnss_while_moving_is_dead_reckoning_then_recovers(tmp_path):
@@ -65,10 +76,14 @@ def test_withheld_gnss_while_moving_is_dead_reckoning_then_recovers(tmp_path):
     gappy_vel.write_text("\n".join(vel) + "\n")
     out = tmp_path / "s.csv"
     run_replay(ReplayInputs(str(DATA / "imu.txt"), gnss=str(gappy), gnss_vel=str(gappy_vel)), out,
-               lever_arm_antenna=LEVER, progress=False)
+               config.load(CONFIG), lever_arm_antenna=LEVER, progress=False)
     sol = read_solution(out)
+    t, err = _horizontal_error_at_fixes(sol, textfiles.read_gnss_positions(DATA / "gnss.txt"))
+    end = err[np.searchsorted(t, t_gap[1] - 0.3)]
+    assert end < 20.0, end          # coasting 30 s on this low-cost car IMU: measured about 5 m
     inside = (sol["t"] > t_gap[0] + 5) & (sol["t"] < t_gap[1])
     after = (sol["t"] > t_gap[1] + 1) & (sol["t"] < t_gap[1] + 5)
     assert set(sol["quality"][inside]) == {6.0}          # GGA 6: estimated (dead reckoning)
     assert set(sol["quality"][after]) == {1.0}
+    assert np.nanmedian(err[(t > t_gap[1] + 5) & (t < t_gap[1] + 60)]) < 0.5     # recovered
     assert np.all(np.isfinite(sol["lat"][inside]))

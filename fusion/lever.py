@@ -1,0 +1,317 @@
+"""Motion at monitoring points: heave, surge, sway, velocity and position away from the IMU.
+
+Problem: the MRU measures at the IMU, but a survey needs heave at the echo-sounder
+transducer, a DP or crane operator at the CG or a crane tip. A rigid point at
+the lever arm ``r`` (body FRD, IMU to point, metres) moves with the IMU plus the
+rotation of ``r``. :class:`MotionPoints` takes the per-block arrays the processor
+already has (attitude, body rate, specific force, vertical acceleration, the
+real-time heave at the IMU, position and velocity) and returns
+:class:`MotionBlock`: per point the real-time and delayed heave and heave rate,
+surge, sway, velocity and position; at the IMU also surge/sway
+(:class:`~seapath.fusion.heave.SurgeSway`), the delayed heave
+(:class:`~seapath.fusion.heave_delayed.DelayedHeave`) and the divergence alarm.
+
+Kinematics (``C_nb = Rz(psi) R_lv``, ``R_lv = Ry(theta) Rx(phi)`` the level-heading
+to body rotation; exact, full attitude, no small-angle approximation):
+
+* ``[surge, sway, heave]_P = [surge, sway, heave]_IMU + (R_lv - I) r``: the
+  displacement of the point about its position with the ship level, in the
+  level heading frame (the third component is ``(C_nb r)_d - r_d``, the
+  simulator's definition of heave at a point);
+* heave rate ``w_P = w_IMU + (R_lv (omega x r))_z``;
+  velocity ``v_P = v_IMU + C_nb (omega x r)``, eq. (11) integrated;
+* position ``p_P = p_IMU + C_nb r`` (NED offset), placed by
+  ``dlat = dN / (R_M + h)``, ``dlon = dE / ((R_N + h) cos lat)``, ``dh = -dD``;
+* delayed heave at a point: the delayed IMU heave plus ``((R_lv - I) r)_z`` at the
+  delayed epoch (the geometric part is exact, so it needs no filtering).
+
+Assumptions: ``omega`` is the compensated gyro rate ``omega_ib_b``; the Earth and
+transport rates (< 1e-4 rad/s) it contains add < 2 mm/s at 20 m. Heave is
+referenced to the level ship: a static list or trim shows at a point as the
+constant depth change it really causes. Flags (``*_settled``) are per block
+(the processor's blocks are <= 50 ms in the daemon).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import earth
+from .heave import RealtimeHeave, SurgeSway
+from .heave_auto import TILT_SIGMA_RAD, AutoHeave
+from .heave_delayed import DelayedHeave, DivergenceMonitor
+from .rotation import euler_to_dcm
+
+Array = NDArray[np.float64]
+Vec3 = tuple[float, float, float]
+MAX_POINTS = 5                       # the CG and up to four monitoring points
+
+
+@dataclass(frozen=True)
+class MotionConfig:
+    """SI configuration of :class:`MotionPoints` (built by ``seapath.config.motion_config``)."""
+
+    period_s: float = 18.0
+    damping: float = 0.9
+    auto: bool = False
+    accel_vrw_mps_sqrt_s: float = 0.05 / 60.0    # accelerometer white noise (velocity random walk)
+    delay_s: float = 150.0
+    divergence_limit_m: float = 0.25
+    points: tuple[tuple[str, Vec3], ...] = (("cg", (0.0, 0.0, 0.0)),)
+    max_gap_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        names = [n for n, _ in self.points]
+        if len(names) > MAX_POINTS or len(set(names)) != len(names):
+            raise ValueError(f"MotionConfig.points: expected at most {MAX_POINTS} distinct names, found {names}")
+        for name, r in self.points:
+            if len(r) != 3 or not all(math.isfinite(x) for x in r):
+                raise ValueError(f"MotionConfig.points[{name!r}]: expected 3 finite metres, found {r!r}")
+
+
+@dataclass
+class MotionBlock:
+    """Per IMU epoch (N,) at the IMU, and (N, P) per point (``names``); heave + down, metres, m/s, rad."""
+
+    heave: Array                        # real-time heave at the IMU (adaptive in auto mode once designed)
+    heave_rate: Array
+    heave_adaptive: Array               # bool: heave is the adaptive (auto) estimate
+    surge: Array
+    sway: Array
+    heave_period: Array                 # heave period in use [s]
+    heave_settled: Array                # bool
+    surge_sway_settled: Array           # bool
+    delayed_t: Array                    # epoch the delayed values refer to: t - delay_s
+    delayed_heave: Array
+    delayed_heave_rate: Array
+    delayed_surge: Array                # delayed surge and sway at the IMU, heading at delayed_t
+    delayed_sway: Array
+    heave_divergence: Array             # RMS real-time minus delayed heave at delayed_t [m]
+    divergence_alarm: Array             # bool
+    point_heave: Array
+    point_heave_rate: Array
+    point_surge: Array
+    point_sway: Array
+    point_delayed_heave: Array
+    point_delayed_heave_rate: Array
+    point_vel_n: Array                  # (N, P, 3)
+    point_lat: Array
+    point_lon: Array
+    point_h: Array
+    names: tuple[str, ...] = field(default=())
+
+    @staticmethod
+    def concat(blocks: list["MotionBlock"]) -> "MotionBlock":
+        """Join consecutive blocks along time (the names of the first)."""
+        arrays = [f.name for f in fields(MotionBlock) if f.name != "names"]
+        parts = {n: np.concatenate([getattr(b, n) for b in blocks]) for n in arrays}
+        return MotionBlock(names=blocks[0].names if blocks else (), **parts)
+
+
+def lever_terms(roll: Array, pitch: Array, heading: Array, rate_b: Array,
+                levers_b: Array) -> tuple[Array, Array, Array, Array]:
+    """Rigid-body terms (N, P, 3) for levers (P, 3): ``(R_lv - I) r``, ``R_lv (w x r)``, ``C_nb r``, ``C_nb (w x r)``."""
+    r_lv = euler_to_dcm(roll, pitch, np.zeros_like(roll))                    # (N, 3, 3)
+    rz = euler_to_dcm(np.zeros_like(roll), np.zeros_like(roll), heading)
+    disp = np.einsum("nij,pj->npi", r_lv, levers_b) - levers_b[None, :, :]
+    wxr = np.cross(rate_b[:, None, :], levers_b[None, :, :])                   # (N, P, 3)
+    vel_lv = np.einsum("nij,npj->npi", r_lv, wxr)
+    off_n = np.einsum("nij,npj->npi", rz, disp + levers_b[None, :, :])
+    return disp, vel_lv, off_n, np.einsum("nij,npj->npi", rz, vel_lv)
+
+
+def place(lat: Array, lon: Array, h: Array, offset_n: Array) -> tuple[Array, Array, Array]:
+    """Positions (N, P) of points at NED offsets ``offset_n`` (N, P, 3) from ``(lat, lon, h)`` (N,)."""
+    rm, rn = earth.radii(lat)
+    rm, rn, lat_c, h_c = rm[:, None], rn[:, None], lat[:, None], h[:, None]
+    return (lat_c + offset_n[..., 0] / (rm + h_c), lon[:, None] + offset_n[..., 1] / ((rn + h_c) * np.cos(lat_c)),
+            h_c - offset_n[..., 2])
+
+
+def yaw_rate(roll: Array, pitch: Array, rate_b: Array) -> Array:
+    """Heading rate ``(q sin(phi) + r cos(phi)) / cos(theta)`` [rad/s] from the body rate (N, 3)."""
+    return (rate_b[:, 1] * np.sin(roll) + rate_b[:, 2] * np.cos(roll)) / np.cos(pitch)
+
+
+class _History:
+    """Per-epoch values kept for ``span_s`` so that they can be read at the delayed epoch."""
+
+    def __init__(self, width: int, span_s: float) -> None:
+        self.span_s = span_s
+        self._t = np.zeros(4096)
+        self._v = np.zeros((4096, width))
+        self._n = 0
+
+    @property
+    def t(self) -> Array:
+        return self._t[:self._n]
+
+    def add(self, t: Array, values: Array) -> None:
+        """Append epochs (n,) and values (n, width); forget epochs older than ``span_s`` (amortised O(n))."""
+        n = self._n
+        if n + t.size > self._t.size:
+            keep = int(np.searchsorted(self._t[:n], (t[-1] if t.size else 0.0) - self.span_s))
+            n -= keep
+            self._t[:n], self._v[:n] = self._t[keep:keep + n], self._v[keep:keep + n]
+            if n + t.size > self._t.size:
+                size = 2 * (n + t.size)
+                self._t = np.concatenate([self._t[:n], np.zeros(size - n)])
+                self._v = np.concatenate([self._v[:n], np.zeros((size - n, self._v.shape[1]))])
+        self._t[n:n + t.size], self._v[n:n + t.size] = t, values
+        self._n = n + t.size
+
+    def at(self, t: Array) -> Array:
+        """Values (N, width) at ``t``, linear between stored epochs, NaN outside them."""
+        out = np.full((t.size, self._v.shape[1]), math.nan)
+        ts = self.t
+        if ts.size < 2:
+            return out
+        inside = (t >= ts[0]) & (t <= ts[-1])
+        if not inside.any():
+            return out
+        lo = max(0, int(np.searchsorted(ts, t[inside].min())) - 1)
+        hi = int(np.searchsorted(ts, t[inside].max())) + 1
+        for k in range(self._v.shape[1]):
+            out[inside, k] = np.interp(t[inside], ts[lo:hi], self._v[lo:hi, k])
+        return out
+
+
+AXES = ("down", "north", "east")
+
+
+def heading_frame(north: Array, east: Array, cos_psi: Array, sin_psi: Array) -> tuple[Array, Array]:
+    """Horizontal NE vectors to the level heading frame: ``(forward, starboard)``."""
+    return cos_psi * north + sin_psi * east, -sin_psi * north + cos_psi * east
+
+
+class MotionPoints:
+    """Surge/sway, delayed heave, divergence alarm and point kinematics, block by block (module docstring).
+
+    Per axis (down, north, east) a :class:`DelayedHeave` gives the delayed
+    displacement. Surge and sway always use the adaptive :class:`AutoHeave`
+    estimate (with the MRU's slow tilt error in its noise model) once the sea is
+    measured: the complementary filter lets a MEMS unit's tilt error of a few
+    0.01 deg through as metres of surge and sway. They are settled only then, not
+    manoeuvring, and the spectrum is measured again after a manoeuvre
+    (``2 delay + AUTO_SEGMENT_S`` later). With ``cfg.auto`` the heave too is
+    adaptive, and the complementary heave period follows the sea.
+    """
+
+    def __init__(self, cfg: MotionConfig, realtime: RealtimeHeave | None = None) -> None:
+        self.cfg = cfg
+        self.realtime = realtime
+        self.names = tuple(n for n, _ in cfg.points)
+        self.levers_b = np.array([r for _, r in cfg.points], dtype=float).reshape(-1, 3)
+        self.surge_sway = SurgeSway(cfg.period_s, cfg.damping, cfg.max_gap_s)
+        self.delayed = {ax: DelayedHeave(cfg.delay_s) for ax in AXES}
+        self.divergence = DivergenceMonitor(cfg.divergence_limit_m)
+        psd = 2.0 * cfg.accel_vrw_mps_sqrt_s**2
+        self.auto = {ax: AutoHeave(cfg.damping, psd, self.delayed[ax].bin_s, TILT_SIGMA_RAD) for ax in AXES[1:]}
+        if cfg.auto and realtime is not None:
+            self.auto["down"] = AutoHeave(cfg.damping, psd, self.delayed["down"].bin_s)
+            realtime.set_period(realtime.period_s)         # the period is driven from here from now on
+        self._history = _History(3 + 2 * len(self.names), cfg.delay_s + 5.0)
+        self._t_prev: float | None = None
+
+    def update(self, t: Array, roll: Array, pitch: Array, heading: Array, rate_b: Array, f_n: Array,
+               a_down: Array, heave: Array, heave_rate: Array, lat: Array, lon: Array, h: Array,
+               vel_n: Array) -> MotionBlock:
+        """One block of N epochs (arrays as in the processor's MRU and navigator blocks) -> :class:`MotionBlock`.
+
+        ``heave``/``heave_rate`` are the complementary filter's values at the IMU,
+        from the :class:`RealtimeHeave` given at construction (its ``settled`` and
+        period are read here; in auto mode its period is set here, and the
+        block's ``heave``/``heave_rate`` become the adaptive estimate once designed).
+        """
+        n, ok = t.size, np.isfinite(roll)
+        acc = {"down": a_down, "north": np.where(ok, f_n[:, 0], math.nan), "east": np.where(ok, f_n[:, 1], math.nan)}
+        delayed = {ax: self.delayed[ax].update(t, acc[ax]) for ax in AXES}
+        heave, heave_rate, adaptive = self._adapt("down", t, a_down, heave, heave_rate)
+        rt = self.realtime
+        if "down" in self.auto and rt is not None and math.isfinite(self.auto["down"].period_s):
+            rt.set_period(self.auto["down"].period_s)
+        settled = bool(rt.settled) if rt is not None else True
+        period = rt.period_s if rt is not None else self.cfg.period_s
+        self.surge_sway.set_period(period)
+        x_n, x_e = self._surge_sway_ne(t, acc["north"], acc["east"], yaw_rate(roll, pitch, rate_b))
+        cos_psi, sin_psi = np.cos(heading), np.sin(heading)
+        surge, sway = heading_frame(x_n, x_e, cos_psi, sin_psi)
+        ss_settled = self.surge_sway.settled and self.auto["north"].active and self.auto["east"].active
+        disp, vel_lv, off_n, vel_n_lever = lever_terms(roll, pitch, heading, rate_b, self.levers_b)
+        self._history.add(t, np.column_stack([heave if settled else np.full(n, math.nan), cos_psi, sin_psi,
+                                              disp[..., 2], vel_lv[..., 2]]))
+        t_del, past = delayed["down"][0], self._history.at(delayed["down"][0])
+        d_surge, d_sway = heading_frame(delayed["north"][1], delayed["east"][1], past[:, 1], past[:, 2])
+        rms, alarm = self.divergence.update(t_del, past[:, 0], delayed["down"][1])
+        p = len(self.names)
+        lat_p, lon_p, h_p = place(lat, lon, h, off_n)
+        x_del, v_del = delayed["down"][1], delayed["down"][2]
+        return MotionBlock(
+            heave=heave, heave_rate=heave_rate, heave_adaptive=adaptive, surge=surge, sway=sway,
+            heave_period=np.full(n, period), heave_settled=np.full(n, settled),
+            surge_sway_settled=np.full(n, ss_settled), delayed_t=t_del, delayed_heave=x_del,
+            delayed_heave_rate=v_del, delayed_surge=d_surge, delayed_sway=d_sway, heave_divergence=rms,
+            divergence_alarm=alarm, point_heave=heave[:, None] + disp[..., 2],
+            point_heave_rate=heave_rate[:, None] + vel_lv[..., 2],
+            point_surge=surge[:, None] + disp[..., 0], point_sway=sway[:, None] + disp[..., 1],
+            point_delayed_heave=x_del[:, None] + past[:, 3:3 + p],
+            point_delayed_heave_rate=v_del[:, None] + past[:, 3 + p:],
+            point_vel_n=vel_n[:, None, :] + vel_n_lever, point_lat=lat_p, point_lon=lon_p, point_h=h_p,
+            names=self.names)
+
+    def _adapt(self, axis: str, t: Array, acc: Array, x: Array, v: Array) -> tuple[Array, Array, Array]:
+        """Auto mode: feed the sea estimate of ``axis``; its adaptive estimate where designed, else ``x, v``."""
+        auto, dl = self.auto.get(axis), self.delayed[axis]
+        if auto is None:
+            return x, v, np.zeros(t.size, dtype=bool)
+        auto.add_delayed(dl.new_outputs)
+        return auto.update(t, acc, dl.new_bins, dl.new_bins_k0, x, v)
+
+    def _surge_sway_ne(self, t: Array, a_n: Array, a_e: Array, psi_dot: Array) -> tuple[Array, Array]:
+        """Complementary north/east displacement per epoch, then the adaptive one in auto mode."""
+        n = t.size
+        out = np.full((n, 4), math.nan)
+        a_nl, a_el, rl = a_n.tolist(), a_e.tolist(), psi_dot.tolist()
+        upd = self.surge_sway.update_ne
+        for i, ti in enumerate(t.tolist()):
+            if self._t_prev is not None and ti > self._t_prev:
+                out[i] = upd(a_nl[i], a_el[i], rl[i], ti - self._t_prev)
+            self._t_prev = ti
+        if self.surge_sway.manoeuvring:
+            for ax in AXES[1:]:
+                self.auto[ax].restart(2.0 * self.cfg.delay_s)
+        x_n, _, _ = self._adapt("north", t, a_n, out[:, 0], out[:, 2])
+        x_e, _, _ = self._adapt("east", t, a_e, out[:, 1], out[:, 3])
+        return x_n, x_e
+
+
+POINT_QUANTITIES = ("heave", "heave_rate", "surge", "sway", "delayed_heave", "delayed_heave_rate",
+                    "vn", "ve", "vd", "lat", "lon", "h")
+
+
+def point_columns(mb: MotionBlock) -> dict[str, Array]:
+    """Per point ``name`` the (N,) arrays ``POINT_QUANTITIES`` (rad for lat/lon), keyed ``name_quantity``."""
+    out: dict[str, Array] = {}
+    for k, name in enumerate(mb.names):
+        arrays = (mb.point_heave, mb.point_heave_rate, mb.point_surge, mb.point_sway, mb.point_delayed_heave,
+                  mb.point_delayed_heave_rate, mb.point_vel_n[:, :, 0], mb.point_vel_n[:, :, 1],
+                  mb.point_vel_n[:, :, 2], mb.point_lat, mb.point_lon, mb.point_h)
+        out.update({f"{name}_{q}": a[:, k] for q, a in zip(POINT_QUANTITIES, arrays)})
+    return out
+
+
+def snapshot_values(mb: MotionBlock | None) -> dict[str, object]:
+    """The newest epoch of a block as the processor's ``Snapshot`` fields (empty for no epochs)."""
+    if mb is None or mb.surge.size == 0:
+        return {}
+    cols = point_columns(mb)
+    points = {name: {q: float(cols[f"{name}_{q}"][-1]) for q in POINT_QUANTITIES} for name in mb.names}
+    return {"surge": float(mb.surge[-1]), "sway": float(mb.sway[-1]),
+            "surge_sway_settled": bool(mb.surge_sway_settled[-1]), "heave_period_s": float(mb.heave_period[-1]),
+            "delayed_t": float(mb.delayed_t[-1]), "delayed_heave": float(mb.delayed_heave[-1]),
+            "delayed_heave_rate": float(mb.delayed_heave_rate[-1]),
+            "heave_divergence_m": float(mb.heave_divergence[-1]),
+            "heave_divergence_alarm": bool(mb.divergence_alarm[-1]), "points": points}
