@@ -73,7 +73,7 @@ class SmootherConfig:
     velocity_sigma_floor_mps: float = 0.02
     heading_sigma_default_rad: float = 0.1 * DEG
     heading_sigma_floor_rad: float = 0.01 * DEG
-    covariance_every: int = 5                         # marginal covariance every n-th state (cost, P6)
+    covariance_every: int = 25                        # marginal covariance every n-th state (7 ms each, P6)
     max_rejected_fixes: int = 10                      # in a row: the estimate has diverged, restart from GNSS
     warmup_states: int = 25
 
@@ -133,6 +133,7 @@ class GnssSmoother:
         self._last_fix_epoch = -math.inf
         self.rejected_in_row = 0
         self._tilt: tuple[float, Array, float] | None = None
+        self._cov_cache: dict[bool, tuple[Array | None, Array | None]] = {}
 
     # ------------------------------------------------------------------ set-up
     def _new_smoother(self) -> gtsam.IncrementalFixedLagSmoother:
@@ -456,13 +457,17 @@ class GnssSmoother:
         C_n_n0 = self._C_n0_n(lat, lon).T
         R = pose.rotation().matrix()
         cov_att = cov_pos = None
-        if lagged or j % self.cfg.covariance_every == 0:
+        if j % self.cfg.covariance_every == 0:
             try:
                 P = sm.marginalCovariance(X(j))                           # body frame, [rot, trans] (P6)
                 A = C_n_n0 @ R
                 cov_att, cov_pos = A @ P[:3, :3] @ A.T, A @ P[3:, 3:] @ A.T
             except (RuntimeError, IndexError):
                 pass
+        if cov_att is None:
+            cov_att, cov_pos = self._cov_cache.get(lagged, (None, None))     # slowly varying: last computed
+        else:
+            self._cov_cache[lagged] = (cov_att, cov_pos)
         return SmootherEstimate(t=self.times[j], lat=lat, lon=lon, h=h, C_nb=C_n_n0 @ R, vel_n=C_n_n0 @ vel,
                                 accel_bias_b=np.array(bias.accelerometer()), gyro_bias_b=np.array(bias.gyroscope()),
                                 cov_att_n=cov_att, cov_pos_n=cov_pos, lagged=lagged, healthy=self.healthy,

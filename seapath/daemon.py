@@ -41,6 +41,7 @@ from .processor import Processor, Snapshot
 from .recording import NavStepper
 from .solution import SolutionWriter
 from .sources import LiveSource, SimulatorSource
+from .zenoh_link import ZenohLink
 
 log = logging.getLogger(__name__)
 DEG = 180.0 / math.pi
@@ -73,6 +74,7 @@ class Daemon:
             check_section(o)
         self.health: dict = {}
         self.snapshot: Snapshot | None = None       # the last solution epoch, after run()
+        self._link: ZenohLink | None = None         # [zenoh]: publications, queryables, liveliness
 
     def _install_signals(self) -> None:
         if threading.current_thread() is not threading.main_thread():
@@ -87,11 +89,14 @@ class Daemon:
         calibration = calfile.load_calibration(cal_path) if cal_path else None
         source: SimulatorSource | LiveSource = LiveSource(cfg) if cfg.input else SimulatorSource(cfg.source)
         cfg = source.adjust_config(cfg)
-        proc = Processor(cfg, calibration)
+        proc = Processor(cfg, calibration, smoother="process")     # gtsam holds the GIL: own process
         stepper = NavStepper(proc)
         decoder, assembler = NmeaDecoder(), NmeaGnssAssembler()
         publisher = Publisher(cfg.output, self.stdout)
         writer = self._solution_writer()
+        self._link = ZenohLink(cfg) if cfg.zenoh.enabled else None
+        if self._link:
+            self._link.start()
         log.info("effective configuration: %s", config_mod.effective(cfg))
         tty = self.stderr.isatty()
         wall0, t0 = time.monotonic(), None
@@ -111,6 +116,8 @@ class Daemon:
                 if block.imu is not None and block.imu.t.size:
                     t0 = float(block.imu.t[0]) if t0 is None else t0
                 publisher.publish(s, tuple(getattr(proc.mru, "bias_b", (math.nan,) * 3)))
+                if self._link:
+                    self._link.push(sol, s, self.health)
                 now = time.monotonic()
                 if now - last_status >= cfg.log.status_interval_s:
                     last_status = now
@@ -133,8 +140,11 @@ class Daemon:
                         self.stop.wait(lag)
         finally:
             self.snapshot = proc.snapshot
+            proc.close()
             source.close()
             publisher.close()
+            if self._link:
+                self._link.close()
             if writer:
                 writer.close()
             if tty:
@@ -159,6 +169,8 @@ class Daemon:
     def _log_health(self, source: SimulatorSource | LiveSource, publisher: Publisher) -> None:
         """Refresh :attr:`health` (inputs, recording, outputs: sent/dropped) and log it."""
         self.health = {**source.health(), "outputs": publisher.health()}
+        if self._link:
+            self.health["zenoh"] = self._link.health()
         log.info("health: %s", self.health)
 
     def _solution_writer(self) -> SolutionWriter | None:

@@ -175,6 +175,12 @@ class Processor:
             return self._run_imu(imu)
         return blocks[0] if len(blocks) == 1 else SolutionBlock.concat(blocks)
 
+    def close(self) -> None:
+        """Stop the smoother worker (if any); log its statistics."""
+        if self.gnss is not None:
+            log.info("smoother: %s", {k: round(v, 3) for k, v in self.gnss.stats().items()})
+            self.gnss.close()
+
     def flush_events(self) -> None:
         """Apply the records still held back (end of a replay)."""
         while self._pending:

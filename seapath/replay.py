@@ -46,6 +46,8 @@ class ReplayReport:
     counters: dict[str, int] = field(default_factory=dict)
     alignment_time_s: float | None = None
     warnings: list[str] = field(default_factory=list)
+    delayed: list[Any] = field(default_factory=list)          # lagged smoother estimates (delayed output)
+    smoother: dict[str, float] = field(default_factory=dict)
 
     @property
     def realtime_factor(self) -> float:
@@ -92,9 +94,8 @@ def aiding_notes(used: set[str], requested: set[str] | None, provided: set[str])
         for a in sorted(requested - provided):
             notes.append(f"aiding '{a}' requested but the inputs provide no such data")
     if "gnss" in used:
-        notes.append("gnss: position/velocity moved to the IMU by the lever arm, Earth/transport rate, "
-                     "initial heading from course; GNSS attitude aiding (factor-graph smoother) is not "
-                     "implemented yet")
+        notes.append("gnss: factor-graph smoother (position, velocity, heading) feeds attitude and biases "
+                     "back to the MRU core; lagged estimates are written as the delayed solution")
     if "magnetic" in used:
         notes.append("magnetic: heading from the magnetometer (eq. 10) only with "
                      "[aiding] magnetic_variation_deg set")
@@ -140,6 +141,13 @@ def run_replay(inputs: ReplayInputs, solution_path: str | Path, cfg: config_mod.
                 bar.update(i1)
     if bar:
         bar.close()
+    proc.flush_events()
+    report.delayed = proc.gnss.take_delayed() if proc.gnss is not None else []
+    report.smoother = proc.gnss.stats() if proc.gnss is not None else {}
+    proc.close()
+    if report.delayed:
+        from .solution import delayed_path, write_delayed
+        write_delayed(delayed_path(solution_path), report.delayed)
     report.wall_s = time.perf_counter() - start
     report.duration_s = float(imu.t[-1] - imu.t[0]) if len(imu) > 1 else 0.0
     report.counters = proc.snapshot.counters

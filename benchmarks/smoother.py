@@ -1,0 +1,124 @@
+"""GNSS smoother benchmark (issue: GNSS factor-graph smoother).
+
+Simulated scenarios with the factory-calibrated MEMS grade, GNSS 5 Hz over NMEA
+(GGA/RMC/VTG/GST, 0.5 m position noise correlated over a minute), dual-antenna
+HDT (0.05 deg) where stated, through the same Processor as ``seapath run``.
+Errors are those of the 200 Hz output (MRU core corrected by the smoother)
+after ``--settle`` seconds. Prints a table and writes
+``benchmarks/results/smoother.json``.
+
+    python -m benchmarks.smoother [--duration 600] [--settle 120] [--seed 1]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.common import installation_config, maxabs, rms, run_scenario
+from seapath.replay import ReplayInputs, run_replay
+from seapath.sim import dataset
+from seapath.sim.scenarios import override
+
+RESULTS = Path(__file__).resolve().parent / "results"
+OUTAGE = (300.0, 360.0)
+
+
+def horizontal_error(run) -> np.ndarray:
+    s, tr = run.solution, run.truth
+    dn = (s.lat - tr.lat) * 6.371e6
+    de = (s.lon - tr.lon) * 6.371e6 * np.cos(tr.lat)
+    return np.hypot(dn, de)
+
+
+def score(run, settle: float) -> dict:
+    e = run.errors_deg()
+    t = run.solution.t
+    m = t >= t[0] + settle
+    st = run.processor.gnss.stats() if run.processor.gnss is not None else {}
+    return {"roll_rms": rms(e["roll"][m]), "pitch_rms": rms(e["pitch"][m]), "heading_rms": rms(e["heading"][m]),
+            "roll_max": maxabs(e["roll"][m]), "pitch_max": maxabs(e["pitch"][m]),
+            "horizontal_rms_m": rms(horizontal_error(run)[m]),
+            "update_ms_median": st.get("update_ms_median"), "update_ms_p99": st.get("update_ms_p99"),
+            "update_ms_max": st.get("update_ms_max"), "fixes_rejected": st.get("fixes_rejected"),
+            "restarts": st.get("restarts", 0.0), "processor_realtime_factor": (t[-1] - t[0]) / run.wall_s}
+
+
+def outage_case(duration: float, settle: float, seed: int) -> dict:
+    scn = override("transit", gnss__outages_s=(OUTAGE,))
+    run = run_scenario(scn, duration, {"gnss", "heading"}, seed=seed)
+    t = run.solution.t
+    err = horizontal_error(run)
+    e = run.errors_deg()
+    inside = (t >= OUTAGE[0]) & (t < OUTAGE[1])
+    i_end = int(np.searchsorted(t, OUTAGE[1] - 1e-3)) - 1
+    after = (t >= OUTAGE[1]) & (t < OUTAGE[1] + 5.0)
+    return {"outage_s": OUTAGE, "horizontal_error_end_m": float(err[i_end]),
+            "roll_rms_in_outage": rms(e["roll"][inside]), "pitch_rms_in_outage": rms(e["pitch"][inside]),
+            "largest_step_after_m": float(np.max(np.abs(np.diff(err[after])))) if after.any() else math.nan,
+            "horizontal_error_5s_after_m": float(err[int(np.searchsorted(t, OUTAGE[1] + 5.0))]),
+            **{k: v for k, v in score(run, settle).items() if k.endswith("_rms") or k == "horizontal_rms_m"}}
+
+
+def replay_speed(duration: float, seed: int) -> dict:
+    """Whole-replay real-time factor: files in, solution CSV out, smoother inline."""
+    with tempfile.TemporaryDirectory() as d:
+        info = dataset.write_dataset(d, "transit", duration, seed=seed)
+        scn = override("transit", seed=seed)
+        rep = run_replay(ReplayInputs(str(info.files["imu.txt"]), nmea=str(info.files["nmea.txt"])),
+                         Path(d) / "solution.csv", installation_config(scn), progress=False)
+    return {"replay_realtime_factor": rep.realtime_factor, "wall_s": rep.wall_s, "duration_s": rep.duration_s}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=600.0)
+    ap.add_argument("--settle", type=float, default=120.0)
+    ap.add_argument("--seed", type=int, default=1)
+    a = ap.parse_args()
+    started = time.time()
+    cases = {
+        "transit, GNSS + HDT": ("transit", {"gnss", "heading"}, {}),
+        "transit, GNSS only": ("transit", {"gnss"}, {}),
+        "circle, GNSS + HDT": ("circle", {"gnss", "heading"}, {}),
+        "circle, GNSS only": ("circle", {"gnss"}, {}),
+        "transit, 2 % fixes off by 30 m": ("transit", {"gnss", "heading"},
+                                           {"gnss__outlier_fraction": 0.02, "gnss__outlier_m": 30.0}),
+    }
+    rows = {}
+    for name, (scn, aiding, changes) in cases.items():
+        run = run_scenario(override(scn, **changes), a.duration, aiding, seed=a.seed)
+        rows[name] = score(run, a.settle)
+    outage = outage_case(a.duration, a.settle, a.seed)
+    speed = replay_speed(a.duration, a.seed)
+    clean = rows["transit, GNSS + HDT"]["horizontal_rms_m"]
+    worse = rows["transit, 2 % fixes off by 30 m"]["horizontal_rms_m"] / clean - 1.0
+    print(f"GNSS smoother benchmark: {a.duration:.0f} s per case, seed {a.seed}, errors after {a.settle:.0f} s")
+    print(f"{'case':32s} {'roll':>7s} {'pitch':>7s} {'heading':>8s} {'horiz m':>8s} {'upd med':>8s} {'p99 ms':>7s}"
+          f" {'rejected':>8s}")
+    for name, r in rows.items():
+        print(f"{name:32s} {r['roll_rms']:7.4f} {r['pitch_rms']:7.4f} {r['heading_rms']:8.4f} "
+              f"{r['horizontal_rms_m']:8.3f} {r['update_ms_median']:8.2f} {r['update_ms_p99']:7.1f} "
+              f"{r['fixes_rejected']:8.0f}")
+    print(f"targets: roll/pitch <= 0.02 deg, heading <= 0.05 (HDT) / 0.3 (GNSS only), horizontal <= 0.6 m")
+    print(f"60 s outage {OUTAGE}: horizontal error at its end {outage['horizontal_error_end_m']:.2f} m "
+          f"(target 5), roll/pitch RMS in it {outage['roll_rms_in_outage']:.4f}/{outage['pitch_rms_in_outage']:.4f}"
+          f" deg (target 0.05), 5 s after {outage['horizontal_error_5s_after_m']:.2f} m, largest step after "
+          f"{outage['largest_step_after_m']:.2f} m")
+    print(f"outliers: position RMS {worse * 100:+.1f} % against clean (target <= +10 %)")
+    print(f"whole replay (files in, CSV out): {speed['replay_realtime_factor']:.0f}x real time "
+          f"({speed['wall_s']:.1f} s for {speed['duration_s']:.0f} s; target 100x)")
+    RESULTS.mkdir(exist_ok=True)
+    out = {"benchmark": "smoother", "command": "python -m benchmarks.smoother", "args": vars(a), "cases": rows,
+           "outage": outage, "outliers_position_rms_change": worse, "replay": speed, "wall_s": time.time() - started}
+    (RESULTS / "smoother.json").write_text(json.dumps(out, indent=2, default=float) + "\n")
+    print(f"wrote {RESULTS / 'smoother.json'} in {out['wall_s']:.0f} s")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,78 @@
+"""The GNSS smoother in the processor: convergence, outliers, outage, the process link."""
+import math
+import time
+
+import numpy as np
+import pytest
+
+from benchmarks.common import rms, run_scenario
+from seapath.fusion.smoother import SmootherConfig
+from seapath.gnss_aiding import ProcessSmoother
+from seapath.sim.scenarios import override
+
+
+def _horizontal(run):
+    s, tr = run.solution, run.truth
+    return np.hypot((s.lat - tr.lat) * 6.371e6, (s.lon - tr.lon) * 6.371e6 * np.cos(tr.lat))
+
+
+@pytest.fixture(scope="module")
+def circle():
+    return run_scenario("circle", 150, {"gnss", "heading"})
+
+
+def test_smoother_aids_attitude_heading_and_position(circle):
+    e = circle.errors_deg()
+    t = circle.solution.t
+    m = t > t[0] + 60
+    assert rms(e["roll"][m]) < 0.05 and rms(e["pitch"][m]) < 0.05
+    assert rms(e["heading"][m]) < 0.1
+    assert rms(_horizontal(circle)[m]) < 1.5
+    st = circle.processor.gnss.stats()
+    assert st["smoother_errors"] == 0 and st["states"] > 600
+    assert circle.processor.mru.counters["external_updates"] > 500
+    assert np.all(np.isfinite(circle.processor.mru.accel_bias_b))
+
+
+def test_outliers_are_rejected_and_counted():
+    scn = override("transit", gnss__outlier_fraction=0.05, gnss__outlier_m=30.0)
+    run = run_scenario(scn, 120, {"gnss", "heading"})
+    st = run.processor.gnss.stats()
+    assert st["fixes_rejected"] >= 0.03 * st["fixes"]          # about 5 % injected
+    m = run.solution.t > 60
+    assert rms(_horizontal(run)[m]) < 1.5
+
+
+def test_outage_coasts_and_recovers():
+    scn = override("transit", gnss__outages_s=((60.0, 90.0),))
+    run = run_scenario(scn, 120, {"gnss", "heading"})
+    t = run.solution.t
+    err = _horizontal(run)
+    q = run.solution.quality
+    inside = (t > 65) & (t < 90)
+    assert np.all(q[inside] == 6)                                # GGA 6: estimated (coasting)
+    assert err[np.searchsorted(t, 89.9)] < 10.0
+    assert rms(err[(t > 100) & (t < 120)]) < 1.5                 # recovered
+    e = run.errors_deg()
+    assert rms(e["roll"][inside]) < 0.1 and rms(e["pitch"][inside]) < 0.1
+
+
+def test_process_link_runs_the_smoother_in_its_own_process():
+    link = ProcessSmoother(SmootherConfig())
+    try:
+        assert link.proc.is_alive()
+        link.send("init", np.eye(3), 0.01, 0.01)
+        from seapath.fusion.types import GnssFix
+        t = np.arange(1, 201) * 0.005
+        dv = np.tile([0.0, 0.0, -9.82 * 0.005], (200, 1))
+        link.send("fix", GnssFix(0.0, math.radians(63.4), math.radians(10.4), 40.0, 0.5, 0.5, 1.0))
+        link.send("imu", t, np.zeros((200, 3)), dv)
+        got = []
+        deadline = time.monotonic() + 20.0
+        while not got and time.monotonic() < deadline:
+            got = link.poll()
+            time.sleep(0.05)
+        assert got and got[0].lat == pytest.approx(math.radians(63.4), abs=1e-6)
+    finally:
+        link.close()
+    assert not link.proc.is_alive()
