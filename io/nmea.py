@@ -420,49 +420,24 @@ def encode_vhw(heading_true_rad: float, speed_water_mps: float, talker: str = "V
 # ---------------------------------------------------------------- Seatex $PSXN
 
 def encode_psxn20(horiz_q: int, height_q: int, heading_q: int, rollpitch_q: int) -> str:
-    """``$PSXN,20``: quality of horizontal position/velocity, height/vertical
-    velocity, heading, roll/pitch; each 0 normal, 1 reduced performance, 2 invalid.
-    """
+    """``$PSXN,20`` quality flags (0 normal, 1 reduced, 2 invalid); the field table is in
+    :mod:`seapath.io.psxn` (one implementation for the service and these helpers)."""
     qs = (horiz_q, height_q, heading_q, rollpitch_q)
     if any(q not in (0, 1, 2) for q in qs):
         raise ValueError(f"PSXN,20 qualities must be 0, 1 or 2, got {qs}")
-    return _frame("PSXN", ["20", *(str(q) for q in qs)])
+    from .psxn import PSXN20, Psxn20
+    return PSXN20.encode(Psxn20(*qs))
 
 
-def encode_psxn23(roll_rad: float, pitch_rad: float, heading_rad: float, heave_down_m: float,
-                  *, decimals: NmeaDecimals = REFERENCE_DECIMALS) -> str:
-    """``$PSXN,23``: attitude and heave, d.dd.
-
-    ==  =======  ===========================================================
-    #   field    units / sign
-    ==  =======  ===========================================================
-    1   ``23``   sentence id
-    2   roll     degrees, **+ port up** = our roll (+ starboard down): unchanged
-    3   pitch    degrees, **+ bow up** = our pitch: unchanged
-    4   heading  degrees true [0, 360)
-    5   heave    m, **+ down** = our heave: unchanged
-    ==  =======  ===========================================================
-
-    Worked example: roll 2.50 port up, pitch 1.25 bow down, heave 0.32 m down,
-    heading 123.45 -> ``$PSXN,23,2.50,-1.25,123.45,0.32*14``. nan -> empty field.
-    """
-    d = decimals.attitude
-    fields = ["23", _fixed(math.degrees(roll_rad), d), _fixed(math.degrees(pitch_rad), d),
-              _angle_deg(heading_rad, decimals.heading), _fixed(heave_down_m, d)]
-    return _frame("PSXN", fields)
+def encode_psxn23(roll_rad: float, pitch_rad: float, heading_rad: float, heave_down_m: float) -> str:
+    """``$PSXN,23`` attitude and heave (roll + port up, pitch + bow up, heave + down): see
+    :mod:`seapath.io.psxn` for the field table. Worked example -> ``$PSXN,23,2.50,-1.25,123.45,0.32*14``."""
+    from .psxn import PSXN23, Psxn23
+    return PSXN23.encode(Psxn23(roll_rad, pitch_rad, heading_rad, heave_down_m))
 
 
 def encode_psxn24(roll_rate_rad_s: float, pitch_rate_rad_s: float, yaw_rate_rad_s: float,
-                  heave_rate_down_mps: float, *,
-                  decimals: NmeaDecimals = REFERENCE_DECIMALS) -> str:
-    """``$PSXN,24``: attitude rates, d.dd.
-
-    Fields: 1 ``24``; 2 roll rate deg/s, + while the port side moves up (= our
-    + about body x); 3 pitch rate deg/s, + while the bow moves up (+ about y);
-    4 yaw rate deg/s, + bow to starboard (+ about z down); 5 vertical velocity
-    m/s, **+ down**. All unchanged from the body-frame values; nan -> empty.
-    """
-    d = decimals.attitude
-    rates = (roll_rate_rad_s, pitch_rate_rad_s, yaw_rate_rad_s)
-    fields = ["24", *(_fixed(math.degrees(r), d) for r in rates), _fixed(heave_rate_down_mps, d)]
-    return _frame("PSXN", fields)
+                  heave_rate_down_mps: float) -> str:
+    """``$PSXN,24`` rates and vertical velocity (+ down): see :mod:`seapath.io.psxn`."""
+    from .psxn import PSXN24, Psxn24
+    return PSXN24.encode(Psxn24(roll_rate_rad_s, pitch_rate_rad_s, yaw_rate_rad_s, heave_rate_down_mps))
