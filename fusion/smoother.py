@@ -53,7 +53,7 @@ class SmootherConfig:
     """Noise densities are continuous-time (per sqrt(s)); sigmas are 1-sigma."""
 
     lever_imu_to_antenna_b: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    lag_s: float = 10.0
+    lag_s: float = 5.0                                 # 5 s and 10 s give the same online accuracy here
     gyro_noise_rad_sqrt_s: float = 0.15 * DEG / 60.0 * 1.5
     accel_noise_mps_sqrt_s: float = 0.05 / 60.0 * 1.5
     gyro_bias_rw_rad_s_sqrt_s: float = 0.003 * DEG / math.sqrt(300.0)
@@ -73,7 +73,12 @@ class SmootherConfig:
     velocity_sigma_floor_mps: float = 0.02
     heading_sigma_default_rad: float = 0.1 * DEG
     heading_sigma_floor_rad: float = 0.01 * DEG
+    lagged_every: int = 5                             # delayed output every n-th state (1 Hz at 5 Hz GNSS)
     covariance_every: int = 25                        # marginal covariance every n-th state (7 ms each, P6)
+    coast_tilt_factor: bool = False                   # MRU tilt as a measurement of coasting states (off:
+                                                      # no gain on either IMU, slower recovery; see ARCHITECTURE)
+    coast_tilt_sigma_floor_rad: float = 0.1 * DEG     # what gravity erection achieves in a seaway (benchmarks.mru);
+                                                      # the MRU's own sigma is the smoother's right after a reset
     max_rejected_fixes: int = 10                      # in a row: the estimate has diverged, restart from GNSS
     warmup_states: int = 25
 
@@ -220,7 +225,7 @@ class GnssSmoother:
         bounded, so coasting states get it as an ``AttitudeFactorPose3``.
         """
         if np.all(np.isfinite(C_nb)) and math.isfinite(sigma_rad):
-            self._tilt = (t, np.asarray(C_nb, dtype=float), max(sigma_rad, 0.02 * DEG))
+            self._tilt = (t, np.asarray(C_nb, dtype=float), max(sigma_rad, self.cfg.coast_tilt_sigma_floor_rad))
 
     def add_heading(self, m: Heading) -> None:
         if not math.isfinite(m.heading):
@@ -291,12 +296,15 @@ class GnssSmoother:
         values.insert(B(j), self.bias)
         R = pred.pose().rotation().matrix()
         u_b = np.cross(self.w_b, self.lever)
+        lat, lon, _ = self._to_lla(pred.pose().translation())
+        C_n0_n = self._C_n0_n(lat, lon)                      # once per state: geodetic conversions cost
         self._add_fix_factor(graph, ep, j, pred, R, t_j)
-        self._add_velocity_factor(graph, ep, j, pred, R, u_b, t_j)
-        self._add_heading_factors(graph, ep, j, R, t_j)
+        self._add_velocity_factor(graph, ep, j, pred, R, u_b, t_j, C_n0_n)
+        self._add_heading_factors(graph, ep, j, R, t_j, C_n0_n)
         if t_j - self.last_fix_t > 2.0:
             self.counters["coast_states"] += 1
-            self._add_tilt_factor(graph, j, pred, t_j)
+            if self.cfg.coast_tilt_factor:
+                self._add_tilt_factor(graph, j, pred, t_j)
         stamps = {X(j): t_j, V(j): t_j, B(j): t_j}
         if self.rejected_in_row >= self.cfg.max_rejected_fixes:
             self.counters["divergence_restarts"] = self.counters.get("divergence_restarts", 0) + 1
@@ -312,9 +320,10 @@ class GnssSmoother:
         lat, lon, h = est.lat, est.lon, est.h
         self.pim = gtsam.PreintegratedImuMeasurements(self._params(lat, lon, h), self.bias)   # P7: latest bias
         out = [est]
-        lagged = self._lagged_estimate()
-        if lagged is not None:
-            out.append(lagged)
+        if j % self.cfg.lagged_every == 0:
+            lagged = self._lagged_estimate()
+            if lagged is not None:
+                out.append(lagged)
         return out
 
     def _restart(self, keep_attitude: bool = True) -> None:
@@ -381,13 +390,12 @@ class GnssSmoother:
         self.last_fix_t = ep.t
 
     def _add_velocity_factor(self, graph: gtsam.NonlinearFactorGraph, ep: _Epoch, j: int, pred: gtsam.NavState,
-                             R: Array, u_b: Array, t_j: float) -> None:
+                             R: Array, u_b: Array, t_j: float, C: Array) -> None:
         if ep.vel is None:
             return
         v = ep.vel
         self.counters["velocities"] += 1
         rows = 3 if math.isfinite(v.vel_n[2]) else 2
-        C = self._C_n0_n(*self._to_lla(pred.pose().translation())[:2])
         z = C @ np.where(np.isfinite(v.vel_n), v.vel_n, 0.0)
         sig = np.where(np.isfinite(v.sigma), v.sigma, self.cfg.velocity_sigma_default_mps)
         sig = np.maximum(sig, self.cfg.velocity_sigma_floor_mps)[:rows]
@@ -399,12 +407,12 @@ class GnssSmoother:
         graph.add(velocity_factor(X(j), V(j), z, u_b, self._robust(sig)))
 
     def _add_heading_factors(self, graph: gtsam.NonlinearFactorGraph, ep: _Epoch, j: int, R: Array,
-                             t_j: float) -> None:
+                             t_j: float, C_n0_n: Array) -> None:
         for m in ep.headings:
             self.counters["headings"] += 1
             # heading of body x in n0 from the measured true heading at the state's position
             yaw_rate = float((R @ self.w_b)[2])
-            psi = m.heading + yaw_rate * (t_j - m.t) + self._heading_n0_offset(R)
+            psi = m.heading + yaw_rate * (t_j - m.t) + math.atan2(C_n0_n[1, 0], C_n0_n[0, 0])   # meridian convergence
             sig = m.sigma if math.isfinite(m.sigma) and m.sigma > 0 else self.cfg.heading_sigma_default_rad
             sig = max(sig, self.cfg.heading_sigma_floor_rad)
             err = (math.atan2(R[1, 0], R[0, 0]) - psi + math.pi) % (2 * math.pi) - math.pi
@@ -424,13 +432,6 @@ class GnssSmoother:
         graph.add(gtsam.AttitudeFactorPose3(X(j), gtsam.Unit3(down_n0), gtsam.noiseModel.Isotropic.Sigma(2, sig),
                                             gtsam.Unit3(down_b)))
         self.counters["tilt_factors"] = self.counters.get("tilt_factors", 0) + 1
-
-    def _heading_n0_offset(self, R_n0b: Array) -> float:
-        """Meridian convergence: heading in n0 minus true heading at the current position."""
-        p = self.nav.pose().translation() if self.nav is not None else np.zeros(3)
-        lat, lon, _ = self._to_lla(p)
-        C = self._C_n0_n(lat, lon)
-        return math.atan2(C[1, 0], C[0, 0])
 
     def _update(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, stamps: dict) -> bool:
         t0 = time.perf_counter()

@@ -194,12 +194,31 @@ class LogSection:
 @dataclass(frozen=True)
 class SmootherSection:
     enabled: bool = _key(True, doc="GNSS factor-graph smoother (needs GNSS aiding)")
-    lag_s: float = _key(10.0, 1.0, 120.0, doc="fixed lag; the delayed output is smoothed over it")
+    lag_s: float = _key(5.0, 1.0, 120.0, doc="fixed lag; the delayed output is smoothed over it")
     noise_inflation: float = _key(1.5, 1.0, 10.0, doc="factor on the IMU white-noise densities")
     gate_sigma: float = _key(6.0, 2.0, 100.0, doc="innovation gate for fixes, velocities, headings")
     huber_k: float = _key(2.0, 0.5, 20.0, doc="Huber kernel threshold on the whitened error")
     gnss_position_correlation_s: float = _key(60.0, 0.0, 3600.0, doc="GNSS position error correlation time; "
                                               "fixes are de-weighted by sqrt(2 tau rate)")
+
+
+@dataclass(frozen=True)
+class ZenohSection:
+    enabled: bool = _key(True, doc="publish on zenoh (a failure to open is logged and retried, never fatal)")
+    key_prefix: str = _key("seapath", doc="keys are <key_prefix>/<vessel name>/<unit>/attitude|nav|status|...")
+    listen_address: str = _key("127.0.0.1", doc="peer mode listens on tcp/<address>:<port>; loopback: "
+                               "nothing leaves the machine")
+    listen_port: int = _key(7448, 0, 65535, doc="0: do not listen (only connect_endpoints)")
+    connect_endpoints: tuple = _key((), doc="zenoh endpoints to connect to, e.g. tcp/127.0.0.1:7447 (a router)")
+    multicast_scouting: bool = _key(False, doc="zenoh multicast scouting (off: only explicit endpoints)")
+    config_json5: str = _key("", doc="zenoh's own configuration (JSON5 text: router endpoints, TLS, access "
+                             "control); when set it replaces the four keys above (config/examples/zenoh_router.toml)")
+    attitude_rate_hz: float = _key(200.0, 0.1, 200.0, doc="attitude publications; at or above the IMU "
+                                   "rate every sample")
+    nav_rate_hz: float = _key(10.0, 0.1, 50.0, doc="position and velocity publications")
+    status_rate_hz: float = _key(1.0, 0.05, 10.0, doc="status publications")
+    queue_blocks: int = _key(64, 2, 100000, doc="blocks held for the publisher thread; beyond it dropped")
+    retry_interval_s: float = _key(5.0, 0.1, 3600.0, doc="retry period after a zenoh failure")
 
 
 @dataclass(frozen=True)
@@ -216,6 +235,7 @@ class Config:
     output: tuple = field(default_factory=lambda: (OutputSection(),))
     log: LogSection = field(default_factory=LogSection)
     monitoring_point: tuple = field(default_factory=tuple)
+    zenoh: ZenohSection = field(default_factory=ZenohSection)
     path: str = ""
 
 
@@ -223,7 +243,7 @@ _SECTIONS = {f.name: f for f in dataclasses.fields(Config) if f.name != "path"}
 _SECTION_TYPES = {"vessel": VesselSection, "imu": ImuSection, "mru": MruSection, "aiding": AidingSection,
                   "heave": HeaveSection, "smoother": SmootherSection, "source": SourceSection, "output": OutputSection, "log": LogSection,
                   "monitoring_point": MonitoringPointSection, "input": InputSection,
-                  "recording": RecordingSection}
+                  "recording": RecordingSection, "zenoh": ZenohSection}
 _ARRAYS = ("input", "output")
 MAX_MONITORING_POINTS = 4
 _RESERVED_POINT_NAMES = ("cg", "imu")

@@ -99,11 +99,14 @@ class SolutionWriter:
         self._header(b.motion.names if b.motion is not None else ("cg",))
         motion = _motion_fields(b.motion, b.t.size, self._names or ())
         lines = []
-        for row, q, st, extra in zip(cols.tolist(), b.quality.tolist(), b.status, motion):
-            fields = [("" if not math.isfinite(x) else fmt % x) for fmt, x in zip(_FORMATS, row)]
-            fields.append(str(q))
-            fields.append(st)
-            lines.append(",".join(fields + extra))
+        finite = np.isfinite(cols).all(axis=1).tolist()
+        row_fmt = ",".join(_FORMATS)
+        for row, ok, q, st, extra in zip(cols.tolist(), finite, b.quality.tolist(), b.status, motion):
+            if ok:                                   # the common case: one format for the whole row
+                head = row_fmt % tuple(row)
+            else:
+                head = ",".join("" if not math.isfinite(x) else fmt % x for fmt, x in zip(_FORMATS, row))
+            lines.append(",".join([head, str(q), st, *extra]))
         if lines:
             self._f.write("\n".join(lines) + "\n")
         self.rows += len(lines)
