@@ -1,4 +1,4 @@
-"""Command line: ``seapath run | simulate | replay | check-config | calibrate``.
+"""Command line: ``seapath run | simulate | replay | check-config | calibrate | console``.
 
 Argument parsing only; the work is done by library classes. Errors on bad
 files, flags or configuration print one line naming the file, line or key and
@@ -96,6 +96,15 @@ def build_parser() -> argparse.ArgumentParser:
     cm.add_argument("--fault", help="break the session on purpose: scale-x, missing-temperature, swapped-axis, "
                                     "wrong-rate, faulty-gyro-y")
     cm.add_argument("--swing", action="store_true", help="a ship's swing (magnetometer) instead of a rate table")
+
+    co = sub.add_parser("console", help="terminal client: live attitude, position, health of the units on zenoh")
+    co.add_argument("--connect", action="append", help="zenoh endpoint, repeatable (default tcp/127.0.0.1:7448)")
+    co.add_argument("--prefix", default="seapath", help="key prefix ([zenoh] key_prefix)")
+    co.add_argument("--once", action="store_true", help="print one sample of each key per unit and exit")
+    co.add_argument("--json", action="store_true", help="with --once: JSON")
+    co.add_argument("--timeout", type=_positive, default=10.0, help="with --once: seconds to wait")
+    co.add_argument("--threshold-deg", type=_positive, default=0.5, help="flag units of one vessel that disagree "
+                    "by more (heave: 0.5 m)")
     return p
 
 
@@ -181,8 +190,14 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     return calibrate.run_command(args, sys.stdout, sys.stderr)
 
 
+def _cmd_console(args: argparse.Namespace) -> int:
+    from .console import DEFAULT_CONNECT, Console
+    con = Console(args.connect or DEFAULT_CONNECT, args.prefix, args.threshold_deg)
+    return con.run(sys.stdout, once=args.once, as_json=args.json, timeout_s=args.timeout)
+
+
 COMMANDS = {"run": _cmd_run, "simulate": _cmd_simulate, "replay": _cmd_replay, "check-config": _cmd_check_config,
-            "calibrate": _cmd_calibrate}
+            "calibrate": _cmd_calibrate, "console": _cmd_console}
 
 
 def _join_negative_vectors(argv: list[str]) -> list[str]:
