@@ -90,6 +90,8 @@ class Daemon:
         source: SimulatorSource | LiveSource = LiveSource(cfg) if cfg.input else SimulatorSource(cfg.source)
         cfg = source.adjust_config(cfg)
         proc = Processor(cfg, calibration, smoother="process")     # gtsam holds the GIL: own process
+        if proc.gnss is not None and not cfg.source.realtime:
+            proc.gnss.wait_s = 5.0        # not paced by the wall clock: keep the replay-identical schedule
         stepper = NavStepper(proc)
         decoder, assembler = NmeaDecoder(), NmeaGnssAssembler()
         publisher = Publisher(cfg.output, self.stdout)

@@ -44,22 +44,26 @@ DEG = math.pi / 180.0
 
 
 class InlineSmoother:
-    """The smoother in the caller's thread: ``send`` runs it, ``poll`` returns what it produced."""
+    """The smoother in the caller's thread: ``send`` runs it, ``results(seq)`` returns what it produced."""
 
     def __init__(self, cfg: SmootherConfig) -> None:
         self.sm = GnssSmoother(cfg)
-        self._out: list[SmootherEstimate] = []
+        self._done: dict[int, list[SmootherEstimate]] = {}
         self.dropped = 0
+        self.late = 0
 
     def send(self, kind: str, *payload: Any) -> None:
-        self._out.extend(dispatch(self.sm, kind, payload))
+        if kind == "imu":
+            seq, *rest = payload
+            self._done[seq] = dispatch(self.sm, kind, tuple(rest))
+        else:
+            dispatch(self.sm, kind, payload)
 
-    def poll(self) -> list[SmootherEstimate]:
-        out, self._out = self._out, []
-        return out
+    def results(self, seq: int, wait_s: float = 0.0) -> list[SmootherEstimate]:
+        return self._done.pop(seq, [])
 
     def stats(self) -> dict[str, float]:
-        return {**self.sm.stats(), "dropped_inputs": float(self.dropped)}
+        return {**self.sm.stats(), "dropped_inputs": float(self.dropped), "late_results": 0.0}
 
     def close(self) -> None:
         pass
@@ -89,8 +93,11 @@ def _worker(cfg: SmootherConfig, inq: Any, outq: Any) -> None:
         kind, payload = inq.get()
         if kind == "stop":
             break
-        for est in dispatch(sm, kind, payload):
-            outq.put(("estimate", est))
+        if kind == "imu":
+            seq, *rest = payload
+            outq.put(("done", (seq, dispatch(sm, kind, tuple(rest)))))
+        else:
+            dispatch(sm, kind, payload)
         n += 1
         if n % 200 == 0:
             outq.put(("stats", sm.stats()))
@@ -108,7 +115,10 @@ class ProcessSmoother:
                                 daemon=True)
         self.proc.start()
         self.dropped = 0
+        self.late = 0
         self._stats: dict[str, float] = {}
+        self._done: dict[int, list[SmootherEstimate]] = {}
+        self._late_seqs: set[int] = set()
 
     def send(self, kind: str, *payload: Any) -> None:
         try:
@@ -118,20 +128,45 @@ class ProcessSmoother:
             if self.dropped in (1, 100) or self.dropped % 10000 == 0:
                 log.warning("smoother input queue full: %d messages dropped so far", self.dropped)
 
-    def poll(self) -> list[SmootherEstimate]:
-        out = []
+    def _drain(self, timeout_s: float) -> None:
+        try:
+            kind, item = self.outq.get(timeout=timeout_s) if timeout_s > 0 else self.outq.get_nowait()
+        except queue.Empty:
+            return
+        if kind == "done":
+            self._done[item[0]] = item[1]
+        else:
+            self._stats = item
+
+    def results(self, seq: int, wait_s: float = 0.0) -> list[SmootherEstimate]:
+        """Estimates made while the smoother handled IMU message ``seq``, plus any late ones.
+
+        Waits up to ``wait_s`` for them (0 in real time: the 200 Hz path never waits; a
+        result that is not there yet is applied when it comes, and counted as late).
+        """
+        import time as _time
+        deadline = _time.monotonic() + wait_s
         while True:
-            try:
-                kind, item = self.outq.get_nowait()
-            except queue.Empty:
-                return out
-            if kind == "estimate":
-                out.append(item)
-            else:
-                self._stats = item
+            self._drain(0.0)
+            while not self.outq.empty():
+                self._drain(0.0)
+            if seq in self._done or _time.monotonic() >= deadline:
+                break
+            self._drain(min(0.01, max(0.0, deadline - _time.monotonic())))
+        out: list[SmootherEstimate] = []
+        for s in sorted(k for k in self._done if k in self._late_seqs):
+            out.extend(self._done.pop(s))
+            self._late_seqs.discard(s)
+        if seq in self._done:
+            out.extend(self._done.pop(seq))
+        elif seq >= 0:
+            self._late_seqs.add(seq)
+            self.late += 1
+        return out
 
     def stats(self) -> dict[str, float]:
-        return {**self._stats, "dropped_inputs": float(self.dropped), "alive": float(self.proc.is_alive())}
+        return {**self._stats, "dropped_inputs": float(self.dropped), "late_results": float(self.late),
+                "alive": float(self.proc.is_alive())}
 
     def close(self) -> None:
         try:
@@ -141,7 +176,6 @@ class ProcessSmoother:
         self.proc.join(timeout=2.0)
         if self.proc.is_alive():
             self.proc.terminate()
-        self.poll()
 
 
 class _AttitudeHistory:
@@ -193,6 +227,8 @@ class GnssAiding:
         self.last: SmootherEstimate | None = None
         self._initialised = False
         self._t_init = -math.inf
+        self._seq = 0
+        self.wait_s = 0.02          # how long to wait for the smoother's answer (median 0.7 ms, p99 6.5 ms)
         self._t_tilt = -math.inf
         self.max_coast_feedback_s = 2.0
         self._cov_att = np.eye(3) * (0.05 * DEG) ** 2
@@ -227,13 +263,19 @@ class GnssAiding:
             s_head = float(sig[2]) if self.mru.heading_known else 3.0
             self.link.send("init", _dcm(self.mru.q), max(float(max(sig[0], sig[1])), 0.5 * DEG), s_head)
             self._initialised, self._t_init = True, float(t[-1])
-        self.link.send("imu", np.asarray(t), np.asarray(mb.dtheta_b), np.asarray(mb.dv_b))
+        self._seq += 1
+        self.link.send("imu", self._seq, np.asarray(t), np.asarray(mb.dtheta_b), np.asarray(mb.dv_b))
         if t[-1] - self._t_tilt >= 1.0 and t[-1] > self.mru.external_until:
             # the MRU erects on gravity by itself (no fresh feedback): its tilt bounds the coasting graph
             sig = self.mru.kf.sigma_attitude
             self.link.send("tilt", float(t[-1]), _dcm(self.mru.q), float(max(sig[0], sig[1])))
             self._t_tilt = float(t[-1])
-        self.apply(self.link.poll(), float(t[-1]))
+        # deterministic schedule, the same live and in replay: what the smoother made of IMU
+        # message m is applied right after m is sent (inline: at once; in its own process: the
+        # daemon waits at most wait_s for it, and a late result is applied when it comes, counted).
+        # Applying a block later was measured to destabilise the feedback (circle: roll 0.028 -> 0.08
+        # deg, growing); see ARCHITECTURE.md.
+        self.apply(self.link.results(self._seq, self.wait_s), float(t[-1]))
 
     def on_fix(self, fix: GnssFix) -> None:
         self.link.send("fix", fix)

@@ -66,12 +66,8 @@ def test_process_link_runs_the_smoother_in_its_own_process():
         t = np.arange(1, 201) * 0.005
         dv = np.tile([0.0, 0.0, -9.82 * 0.005], (200, 1))
         link.send("fix", GnssFix(0.0, math.radians(63.4), math.radians(10.4), 40.0, 0.5, 0.5, 1.0))
-        link.send("imu", t, np.zeros((200, 3)), dv)
-        got = []
-        deadline = time.monotonic() + 20.0
-        while not got and time.monotonic() < deadline:
-            got = link.poll()
-            time.sleep(0.05)
+        link.send("imu", 1, t, np.zeros((200, 3)), dv)
+        got = link.results(1, wait_s=20.0)
         assert got and got[0].lat == pytest.approx(math.radians(63.4), abs=1e-6)
     finally:
         link.close()
