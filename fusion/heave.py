@@ -94,7 +94,14 @@ so a 9 s sea gets 12 s; unlike the zero-crossing period ``T_z`` (Rice,
 ``2 pi sqrt(m0 / m2)``, 0.71 ``T_p``, also published) it is pulled toward a swell
 under a wind sea, which is the component a too-short period would cut. In a calm
 sea with a noisy sensor the noise dominates the moments and the period drifts
-toward the upper limit: use a manual period there.
+toward the upper limit: use a manual period there. The service does not use
+this estimate: its auto mode (:mod:`seapath.fusion.heave_auto`) measures the sea
+with the delayed heave, sets the period through :meth:`RealtimeHeave.set_period`
+(which stops the internal estimate) and replaces the output by an adaptive one.
+
+Surge and sway (:class:`seapath.fusion.lever.SurgeSway`): the same filter on the
+north and east acceleration, rotated to the heading frame, held in its restart
+gear (:meth:`RealtimeHeave.restart`) while a manoeuvre is detected.
 """
 from __future__ import annotations
 
@@ -275,6 +282,11 @@ class RealtimeHeave:
         return self._latch_settled() and self._pending_s <= self.max_gap_s
 
     @property
+    def time_since_restart_s(self) -> float:
+        """Data time from the last (re)start to the last sample used [s] (``settled`` once >= ``settling_time_s``)."""
+        return self._run_s
+
+    @property
     def accel_bias_mps2(self) -> float:
         """Current estimate of the low-frequency acceleration error ``b1`` [m/s^2, + down]."""
         return self._z[2]
@@ -427,93 +439,3 @@ class RealtimeHeave:
             self._out = (0.0, 0.0)
         self.restart()
 
-
-TURN_RATE_RAD_S = math.radians(0.3)   # |yaw rate| (5 s mean) above this: turning
-MANOEUVRE_ACCEL_MPS2 = 0.05           # |low-frequency horizontal acceleration| above this: manoeuvring
-TURN_LP_S = 5.0                       # time constant of the yaw-rate mean
-MANOEUVRE_LP_S = 30.0                 # time constant of each of the two acceleration low passes
-
-
-class SurgeSway:
-    """Real-time surge and sway [m] and their rates [m/s] at the IMU point (module docstring filter).
-
-    Definition: the horizontal displacement of the point about its mean track
-    (the path it would follow without wave motion: a straight line at constant
-    velocity, or a point in DP), expressed in the level heading frame: surge +
-    forward along the heading, sway + starboard. Each of the north and east
-    kinematic accelerations ``a_n = f_n`` (gravity has no horizontal component)
-    goes through its own :class:`RealtimeHeave` (same ``G``, period, damping and
-    settling), and the displacement is rotated by the current heading:
-    ``surge = cos(psi) x_N + sin(psi) x_E``, ``sway = -sin(psi) x_N + cos(psi) x_E``.
-    Integrating in the navigation frame keeps a steady course free of the
-    rotating-frame terms; the heading error of the MRU cancels (the same heading
-    rotates ``f`` to ``n`` and back).
-
-    A manoeuvre is low-frequency horizontal acceleration the high pass cannot
-    tell from waves (a 3 deg/s turn at 10 m/s is 0.5 m/s^2 for minutes): while
-    the yaw rate (``TURN_LP_S`` mean) exceeds ``TURN_RATE_RAD_S`` or the
-    horizontal acceleration after two first-order low passes of ``MANOEUVRE_LP_S``
-    exceeds ``MANOEUVRE_ACCEL_MPS2``, both filters are held in their restart gear
-    (short corner, see the module docstring) and ``settled`` is False; it is True
-    again one settling time after the manoeuvre. Tilt errors leak ``g eps`` into
-    the horizontal acceleration (0.05 deg: 9 mm/s^2), which the high pass rejects
-    like a bias when it is slow, so surge and sway are noisier than heave.
-    """
-
-    def __init__(self, period_s: float = 18.0, damping: float = 0.9, max_gap_s: float = 0.1) -> None:
-        self._n = RealtimeHeave(period_s, damping, max_gap_s=max_gap_s)
-        self._e = RealtimeHeave(period_s, damping, max_gap_s=max_gap_s)
-        self._yaw_lp = 0.0
-        self._acc_lp = [0.0, 0.0, 0.0, 0.0]                  # (N, E) after the first, then the second pass
-        self.manoeuvring = False
-
-    @property
-    def settled(self) -> bool:
-        """True when both axes are settled and no manoeuvre is under way."""
-        return self._n.settled and self._e.settled and not self.manoeuvring
-
-    @property
-    def period_s(self) -> float:
-        return self._n.period_s
-
-    def set_period(self, period_s: float) -> None:
-        """Follow the heave period (e.g. the heave filter's auto period)."""
-        self._n.set_period(period_s)
-        self._e.set_period(period_s)
-
-    def update(self, a_north: float, a_east: float, heading: float, yaw_rate: float,
-               dt_s: float) -> tuple[float, float, float, float]:
-        """One sample -> ``(surge, sway, surge_rate, sway_rate)``; NaN without a heading."""
-        x_n, x_e, v_n, v_e = self.update_ne(a_north, a_east, yaw_rate, dt_s)
-        (surge, sway), (surge_rate, sway_rate) = to_heading_frame(x_n, x_e, heading), \
-            to_heading_frame(v_n, v_e, heading)
-        return surge, sway, surge_rate, sway_rate
-
-    def update_ne(self, a_north: float, a_east: float, yaw_rate: float,
-                  dt_s: float) -> tuple[float, float, float, float]:
-        """One sample -> the north and east displacement and rate ``(x_n, x_e, v_n, v_e)`` before the rotation."""
-        x_n, v_n = self._n.update(a_north, dt_s)
-        x_e, v_e = self._e.update(a_east, dt_s)
-        self._detect(a_north, a_east, yaw_rate, dt_s)
-        return x_n, x_e, v_n, v_e
-
-    def _detect(self, a_north: float, a_east: float, yaw_rate: float, dt_s: float) -> None:
-        if math.isfinite(yaw_rate) and dt_s < 1.0:
-            self._yaw_lp += dt_s / TURN_LP_S * (yaw_rate - self._yaw_lp)
-        if math.isfinite(a_north) and math.isfinite(a_east) and dt_s < 1.0:
-            k, lp = dt_s / MANOEUVRE_LP_S, self._acc_lp
-            lp[0] += k * (a_north - lp[0])
-            lp[1] += k * (a_east - lp[1])
-            lp[2] += k * (lp[0] - lp[2])
-            lp[3] += k * (lp[1] - lp[3])
-        self.manoeuvring = (abs(self._yaw_lp) > TURN_RATE_RAD_S
-                            or math.hypot(self._acc_lp[2], self._acc_lp[3]) > MANOEUVRE_ACCEL_MPS2)
-        if self.manoeuvring:
-            self._n.restart()
-            self._e.restart()
-
-
-def to_heading_frame(north: float, east: float, heading: float) -> tuple[float, float]:
-    """``(forward, starboard) = (cos psi n + sin psi e, -sin psi n + cos psi e)``; NaN without a heading."""
-    c, s = math.cos(heading), math.sin(heading)
-    return c * north + s * east, -s * north + c * east

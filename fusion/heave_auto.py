@@ -5,8 +5,9 @@ accelerometer noise and bias drift, which a double integration amplifies by
 ``1 / omega^4``. The best trade depends on the sea. With a MEMS accelerometer
 (85 ug/sqrt(Hz), 0.05 mg bias instability) the fixed complementary filter of
 :mod:`seapath.fusion.heave` cannot hold 5 cm in a long sea: at an 18 s heave
-period its noise alone is ~8 cm, mostly bias drift amplified in its inversion
-zone below ``T_c``. Knowing the sea spectrum removes that limit: an estimator
+period its error is ~12 cm (the simulator's MEMS grade, any sea), mostly bias
+drift amplified in its inversion zone below ``T_c``; at the best period for the
+sea it is still 6-8 cm in a 14 s sea. Knowing the sea spectrum removes that limit: an estimator
 that passes only what the sea contains rejects the rest. The delayed heave
 (:mod:`seapath.fusion.heave_delayed`) measures that spectrum: it has no phase
 error and ~4 mm of noise.
@@ -24,17 +25,24 @@ What it computes, every ``AUTO_UPDATE_S`` of delayed heave:
    of delayed heave, decimated to 2 Hz (Hann segments of ``AUTO_SEGMENT_S``, 50 %
    overlap).
 2. The heave period of the complementary filter of least predicted error,
-   ``e^2(p) = sum P |G_p - 1|^2 df + S_a / (2 pi) K(zeta) / omega_c(p)^3``
-   (used for surge/sway and while the adaptive filter is not available).
+   ``e^2(p) = sum P |G_p - 1|^2 df + S_a / (2 pi) K(zeta) / omega_c(p)^3``,
+   reported (``period_s``, ``predicted_error_m``) as advice for a manual setting;
+   the running filter keeps its configured period, so that a period change never
+   depends on where a block of epochs ends.
 3. The causal Wiener filter from the 0.1 s bin means ``a_k`` of the delayed heave
    (:class:`~seapath.fusion.heave_delayed.DelayedHeave` bins) to the heave at the
    end of each bin. Per bin, ``a_k = B(omega) x + n_k`` with
    ``B = -omega^2 sinc(omega dt / 2) exp(-j omega dt / 2)`` (the bin mean lags its
    end by half a bin), ``x`` of two-sided spectrum ``S_x = P / 2`` plus a floor of
    ``AUTO_FLOOR`` times its peak, flat up to 30 s and falling as ``f^-5`` above the
-   peak (so that a component the estimate has missed is attenuated, not removed), and ``n`` of spectrum
-   ``S_n = S_a / 2 (1 + (omega_b / omega)^2)`` (white noise plus a random-walk
-   bias, corner ``AUTO_BIAS_PERIOD_S``, which forces zero gain at DC). With the
+   peak (so that a component the estimate has missed is attenuated, not removed),
+   and ``n`` of spectrum ``S_n = S_a / 2 (1 + (omega_b / omega)^2) (1 + (f /
+   AUTO_SMOOTH_HZ)^4)`` (white noise; a random-walk bias, corner
+   ``AUTO_BIAS_PERIOD_S``, which forces zero gain at DC; a weight that keeps the
+   gain off the noise above 0.5 Hz, else the optimum lets through centimetres of
+   bin-to-bin jitter for a negligible gain in RMS) plus, for surge and sway, a slow
+   tilt error ``g^2 2 sigma^2 tau / (1 + (omega tau)^2)`` (``TILT_SIGMA_RAD``,
+   ``TILT_TIME_S``: the MRU's attitude error as seen on the simulator). With the
    minimum-phase factor ``Phi_aa = |B|^2 S_x + S_n = Psi Psi*`` (cepstrum on an
    FFT grid) the optimal causal filter is
 
@@ -48,7 +56,9 @@ The runtime (:meth:`AutoHeave.update`) applies the taps to each new bin (one
 3000-tap dot product per 0.1 s), extrapolates to each IMU epoch inside the open
 bin with ``x + v tau + a tau^2 / 2`` (``tau < 0.1 s``), and cross-fades over
 ``AUTO_FADE_S`` from the complementary filter at the first design and from the old
-to the new taps at each redesign. Measured on the simulator's seas with the MEMS
+to the new taps at each redesign. A design made from the delayed value of bin
+``k`` applies from bin ``k + m + 1`` (the first bin completed after that value
+was known), so the output is the same however the epochs are split into blocks. Measured on the simulator's seas with the MEMS
 grade: 0.3 cm (Hs 0.5 m, Tp 5 s) to 3 cm (Hs 3 m, Tp 14 s; swell Tp 18 s), where
 the complementary filter at its best period gives 1-9 cm.
 """
@@ -142,9 +152,11 @@ def wiener_taps(freq_hz: Array, psd: Array, accel_psd: float, bin_s: float,
 class AutoHeave:
     """Sea spectrum, best complementary period and adaptive causal heave (module docstring).
 
-    Feed :meth:`add_delayed` with each block's new delayed heave and
-    :meth:`update` with its new bin means and IMU epochs; ``period_s`` is NaN and
-    :meth:`update` returns NaN until the first design.
+    Feed :meth:`add_delayed` with each block's new delayed values and
+    :meth:`update` with its new bin means and IMU epochs. Every change (a new
+    design, a :meth:`restart`) takes effect from a bin index fixed by the data, so
+    the output does not depend on how the epochs are split into blocks.
+    ``period_s`` is NaN and :meth:`update` returns the fallback until the first design.
     """
 
     def __init__(self, damping: float, accel_psd: float, bin_s: float = 0.1, tilt_sigma_rad: float = 0.0) -> None:
@@ -159,57 +171,65 @@ class AutoHeave:
         self._seg = int(round(AUTO_SEGMENT_S * self.fs))
         self.freq = np.fft.rfftfreq(self._seg, 1.0 / self.fs)[1:]
         self._g_err = np.array([error_spectrum(self.freq, p, self.damping) for p in self.periods])
+        self._fade_bins = int(round(AUTO_FADE_S / self.bin_s))
+        self.period_s = self.predicted_error_m = math.nan
+        self._schedule: list[tuple[int, tuple[Array, Array] | None]] = [(-(2**62), None)]   # (first bin, taps)
+        self._bins, self._k0 = np.zeros(0), 0                  # bin means from bin index _k0
+        self._out = np.zeros((0, 3))                            # per bin end: x, v, weight of the adaptive value
+        self._k_out0 = 0
+        self._reset_spectrum(0)
+
+    def _reset_spectrum(self, ignore_until_k: int) -> None:
         self._buf, self._pending = np.zeros(0), np.zeros(0)
         self._since_design = 0
-        self.period_s = self.predicted_error_m = math.nan
         self.designs = 0
-        self._ignore = 0
-        self._taps: tuple[Array, Array] | None = None
-        self._old_taps: tuple[Array, Array] | None = None
-        self._fade_start = math.nan
-        self._bins = np.zeros(0)
-        self._k0 = 0                                   # bin index of _bins[0]
-        self._out: dict[str, Array] = {}               # outputs at bin ends: "x", "v", "x_old", "v_old"
-        self._k_out0 = 0
+        self._ignore_until_k = ignore_until_k
 
     @property
     def active(self) -> bool:
-        """True once designed (until :meth:`restart`)."""
-        return self._taps is not None
+        """True when the newest scheduled taps exist (designed and not restarted since)."""
+        return self._schedule[-1][1] is not None
 
-    def restart(self, ignore_s: float) -> None:
-        """Forget the spectrum and the taps (a manoeuvre changed the sea as seen in these axes).
+    def restart(self, from_k: int, delayed_half_width: int) -> None:
+        """Forget the sea from bin ``from_k`` on (a manoeuvre changed it as seen in these axes).
 
-        The next ``ignore_s`` of delayed data is not used either (the delayed
-        estimate of an epoch within ``delay`` of the manoeuvre still contains it).
+        Bins from ``from_k`` get the fallback; delayed values whose window
+        (``delayed_half_width`` bins either side) reaches ``from_k`` are not used.
         """
-        self._buf, self._pending = np.zeros(0), np.zeros(0)
-        self._taps = self._old_taps = None
-        self._out = {}
-        self._ignore = int(round(ignore_s / self.bin_s))
-        self.designs = 0
+        self._schedule = [e for e in self._schedule if e[0] < from_k] or [(-(2**62), None)]
+        if self._schedule[-1][1] is not None:
+            self._schedule.append((from_k, None))
+        self._reset_spectrum(from_k + delayed_half_width)
 
     # -- spectrum and design ---------------------------------------------------------------
-    def add_delayed(self, delayed_bins: Array) -> None:
-        """Append delayed heave at the bin rate (NaN allowed: such segments are skipped)."""
-        skip = min(self._ignore, delayed_bins.size)
-        self._ignore -= skip
-        x = np.concatenate([self._pending, delayed_bins[skip:]])
+    def add_delayed(self, values: Array, k_first: int, produced_lag: int) -> None:
+        """Append delayed values at the bin rate, of bins ``k_first...`` (NaN allowed: skipped segments).
+
+        The value of bin ``k`` is known once bin ``k + produced_lag`` is complete;
+        a design made from it applies from the bin after that.
+        """
+        k = np.arange(k_first, k_first + values.size)
+        values = values[k > self._ignore_until_k]
+        k = k[k > self._ignore_until_k]
+        x = np.concatenate([self._pending, values])
         n = x.size // AUTO_DECIMATION * AUTO_DECIMATION
+        k_last = (k[-1] if k.size else k_first) - (x.size - n)      # bin of the last value used now
         self._pending = x[n:]
         samples = x[:n].reshape(-1, AUTO_DECIMATION).mean(axis=1)
-        self._buf = np.concatenate([self._buf, samples])[-int(AUTO_WINDOW_S * self.fs):]
-        self._since_design += samples.size
-        first = self.designs == 0 and np.isfinite(self._buf[-self._seg:]).sum() == self._seg
-        if first or self._since_design >= AUTO_UPDATE_S * self.fs:
-            self._since_design = 0
-            self._design()
+        for i, sample in enumerate(samples.tolist()):
+            self._buf = np.append(self._buf[-int(AUTO_WINDOW_S * self.fs) + 1:], sample)
+            self._since_design += 1
+            first = self.designs == 0 and np.isfinite(self._buf[-self._seg:]).sum() == self._seg
+            if first or self._since_design >= AUTO_UPDATE_S * self.fs:
+                self._since_design = 0
+                k_sample = k_last - AUTO_DECIMATION * (samples.size - 1 - i)
+                self._design(k_sample + produced_lag + 1)
 
     def spectrum(self) -> Array | None:
         """Welch PSD [m^2/Hz] of the stored delayed heave at :attr:`freq`; None without a full segment."""
         return welch(self._buf, self.fs, self._seg)
 
-    def _design(self) -> None:
+    def _design(self, from_k: int) -> None:
         psd = self.spectrum()
         if psd is None:
             return
@@ -217,9 +237,8 @@ class AutoHeave:
         best = float(self.periods[int(np.argmin(err2))])
         self.period_s = best if not math.isfinite(self.period_s) else 0.5 * (self.period_s + best)
         self.predicted_error_m = float(math.sqrt(np.min(err2)))
-        self._old_taps, self._taps = self._taps, wiener_taps(self.freq, psd, self.accel_psd, self.bin_s,
-                                                             self.tilt_sigma_rad)
-        self._fade_start = math.nan                   # set at the first bin filtered with the new taps
+        taps = wiener_taps(self.freq, psd, self.accel_psd, self.bin_s, self.tilt_sigma_rad)
+        self._schedule = self._schedule[-2:] + [(from_k, taps)]
         self.designs += 1
 
     # -- runtime ---------------------------------------------------------------------------
@@ -227,73 +246,70 @@ class AutoHeave:
                fallback_x: Array, fallback_v: Array) -> tuple[Array, Array, Array]:
         """New bin means (from bin index ``bins_k0``) and a block of epochs -> ``(x, v, adaptive)`` per epoch.
 
-        ``fallback_*`` (the complementary filter) is returned where no adaptive
-        value exists and faded out after the first design.
+        The adaptive value extrapolated from the last complete bin, faded in from
+        ``fallback_*`` (the complementary filter) over ``AUTO_FADE_S`` after a
+        design that follows no other; the fallback where there is none.
         """
         self._add_bins(bins, bins_k0)
         k = np.floor(t / self.bin_s).astype(int) - 1              # last complete bin of each epoch
         tau = t - (k + 1) * self.bin_s
-        x, v = self._at(k, tau, a_down, "")
-        if self._taps is None or not np.any(np.isfinite(x)):
-            return fallback_x, fallback_v, np.zeros(t.size, dtype=bool)
-        beta = np.clip((t - self._fade_start) / AUTO_FADE_S, 0.0, 1.0)
-        if self._old_taps is None:
-            old_x, old_v = fallback_x, fallback_v
-        else:
-            old_x, old_v = self._at(k, tau, a_down, "_old")
-        old_x, old_v = np.where(np.isfinite(old_x), old_x, x), np.where(np.isfinite(old_v), old_v, v)
-        ok = np.isfinite(x)
-        out_x = np.where(ok, beta * x + (1.0 - beta) * old_x, fallback_x)
-        out_v = np.where(ok, beta * v + (1.0 - beta) * old_v, fallback_v)
-        if self._old_taps is not None and t.size and beta[0] >= 1.0:   # the fade is over
-            self._old_taps = None
-            self._out = {key: arr for key, arr in self._out.items() if not key.endswith("_old")}
-        self._trim(int(k.min()) if k.size else self._k_out0)
-        return out_x, out_v, ok
-
-    def _at(self, k: Array, tau: Array, a_down: Array, which: str) -> tuple[Array, Array]:
-        xs, vs = self._out.get("x" + which), self._out.get("v" + which)
-        if xs is None:
-            return np.full(k.size, math.nan), np.full(k.size, math.nan)
         i = k - self._k_out0
-        ok = (i >= 0) & (i < xs.size)
-        xb = np.where(ok, xs[np.clip(i, 0, max(xs.size - 1, 0))] if xs.size else math.nan, math.nan)
-        vb = np.where(ok, vs[np.clip(i, 0, max(vs.size - 1, 0))] if vs.size else math.nan, math.nan)
+        have = (i >= 0) & (i < self._out.shape[0])
+        row = np.full((t.size, 3), math.nan)
+        row[have] = self._out[i[have]]
         a = np.where(np.isfinite(a_down), a_down, 0.0)
-        return xb + vb * tau + 0.5 * a * tau * tau, vb + a * tau
+        x, v, w = row[:, 0] + row[:, 1] * tau + 0.5 * a * tau * tau, row[:, 1] + a * tau, row[:, 2]
+        ok = np.isfinite(x) & (w > 0.0)
+        w = np.where(ok, w, 0.0)
+        out_x = np.where(ok, w * x + (1.0 - w) * np.where(np.isfinite(fallback_x), fallback_x, 0.0), fallback_x)
+        out_v = np.where(ok, w * v + (1.0 - w) * np.where(np.isfinite(fallback_v), fallback_v, 0.0), fallback_v)
+        if k.size:
+            self._trim(int(k.min()))
+        return out_x, out_v, ok
 
     def _add_bins(self, bins: Array, k0: int) -> None:
         if bins.size == 0:
             return
         if self._bins.size == 0 or k0 != self._k0 + self._bins.size:   # first bins, or after a restart
             self._bins, self._k0 = np.zeros(0), k0
-            self._out, self._k_out0 = {}, k0
+            self._out, self._k_out0 = np.zeros((0, 3)), k0
         n_old = self._bins.size
         self._bins = np.concatenate([self._bins, bins])
-        if self._taps is not None and not math.isfinite(self._fade_start):
-            self._fade_start = (k0 + 1) * self.bin_s
-        for which, taps in (("", self._taps), ("_old", self._old_taps)):
-            if taps is not None:
-                self._filter(which, taps, n_old)
+        gap = k0 - (self._k_out0 + self._out.shape[0])
+        self._out = np.concatenate([self._out, np.full((max(0, gap), 3), math.nan), self._outputs(n_old)])
         keep = 2 * int(round(AUTO_FIR_S / self.bin_s)) + 16
         if self._bins.size > 2 * keep:
             cut = self._bins.size - keep
             self._bins, self._k0 = self._bins[cut:], self._k0 + cut
 
-    def _filter(self, which: str, taps: tuple[Array, Array], n_old: int) -> None:
-        """Outputs at the ends of the bins added since ``n_old`` (NaN where the window is not full)."""
-        n_new, m = self._bins.size - n_old, taps[0].size
+    def _outputs(self, n_old: int) -> Array:
+        """(x, v, weight) at the ends of the bins added since ``n_old``, each with its scheduled taps."""
+        ks = np.arange(self._k0 + n_old, self._k0 + self._bins.size)
+        out = np.full((ks.size, 3), math.nan)
+        for j, (k_from, taps) in enumerate(self._schedule):
+            k_to = self._schedule[j + 1][0] if j + 1 < len(self._schedule) else ks[-1] + 1 if ks.size else 0
+            sel = (ks >= k_from) & (ks < k_to)
+            if not sel.any() or taps is None:
+                continue
+            xv = self._fir(taps, n_old, sel)
+            ramp = np.clip((ks[sel] - k_from + 1) / self._fade_bins, 0.0, 1.0)
+            prev = self._schedule[j - 1][1] if j > 0 else None
+            if prev is not None:                                # fade between two designs, per bin
+                xv = ramp[:, None] * xv + (1.0 - ramp[:, None]) * self._fir(prev, n_old, sel)
+                ramp = np.ones_like(ramp)
+            out[sel, :2], out[sel, 2] = xv, ramp                # after none: fade from the fallback, per epoch
+        return out
+
+    def _fir(self, taps: tuple[Array, Array], n_old: int, sel: Array) -> Array:
+        """FIR outputs (x, v) of ``taps`` for the new bins ``sel`` (NaN where the window is not full)."""
+        m = taps[0].size
         seg = np.concatenate([np.full(max(0, m - 1 - n_old), math.nan), self._bins[max(0, n_old - m + 1):]])
-        k_first = self._k0 + n_old
-        for name, h in (("x", taps[0]), ("v", taps[1])):
-            new = np.convolve(seg, h, mode="valid")[-n_new:]
-            key = name + which
-            have = self._out.get(key, np.zeros(0))
-            missing = k_first - (self._k_out0 + have.size)       # bins filtered before these taps existed
-            self._out[key] = np.concatenate([have, np.full(max(0, missing), math.nan), new])
+        n_new = self._bins.size - n_old
+        x = np.convolve(seg, taps[0], mode="valid")[-n_new:]
+        v = np.convolve(seg, taps[1], mode="valid")[-n_new:]
+        return np.column_stack([x, v])[sel]
 
     def _trim(self, k_min: int) -> None:
         cut = k_min - 4 - self._k_out0
         if cut > 256:
-            self._out = {key: arr[cut:] for key, arr in self._out.items()}
-            self._k_out0 += cut
+            self._out, self._k_out0 = self._out[cut:], self._k_out0 + cut

@@ -178,7 +178,8 @@ class DelayedHeave:
         self._x = np.zeros(0)                  # outputs at bin centres, bins k_out0 ...
         self._v = np.zeros(0)
         self._k_out0 = 0
-        self.new_outputs = np.zeros(0)         # heave at the bins completed by the last update
+        self.new_outputs = np.zeros(0)         # heave at the bins completed by the last update,
+        self.new_outputs_k0 = 0                # from this bin index (known when bin k + m completes)
         self.new_bins = np.zeros(0)            # bin means completed by the last update, from bin index:
         self.new_bins_k0 = 0
 
@@ -254,7 +255,7 @@ class DelayedHeave:
                 pad = np.full(-i0, math.nan)
                 self._acc, self._k_acc0, i0 = np.concatenate([pad, self._acc]), self._k_acc0 + i0, 0
             seg = self._acc[i0:i0 + (k_last - k_first) + 2 * m + 1]
-            self.new_outputs = np.convolve(seg, self.h_x, mode="valid")
+            self.new_outputs, self.new_outputs_k0 = np.convolve(seg, self.h_x, mode="valid"), k_first
             self._x = np.concatenate([self._x, self.new_outputs])
             self._v = np.concatenate([self._v, np.convolve(seg, self.h_v, mode="valid")])
         keep_acc = 2 * m + 8

@@ -8,8 +8,10 @@ already has (attitude, body rate, specific force, vertical acceleration, the
 real-time heave at the IMU, position and velocity) and returns
 :class:`MotionBlock`: per point the real-time and delayed heave and heave rate,
 surge, sway, velocity and position; at the IMU also surge/sway
-(:class:`~seapath.fusion.heave.SurgeSway`), the delayed heave
-(:class:`~seapath.fusion.heave_delayed.DelayedHeave`) and the divergence alarm.
+(:class:`SurgeSway`: the horizontal displacement about the mean track in the
+level heading frame), the delayed heave and surge/sway
+(:class:`~seapath.fusion.heave_delayed.DelayedHeave`), the auto mode
+(:class:`~seapath.fusion.heave_auto.AutoHeave`) and the divergence alarm.
 
 Kinematics (``C_nb = Rz(psi) R_lv``, ``R_lv = Ry(theta) Rx(phi)`` the level-heading
 to body rotation; exact, full attitude, no small-angle approximation):
@@ -28,8 +30,8 @@ to body rotation; exact, full attitude, no small-angle approximation):
 Assumptions: ``omega`` is the compensated gyro rate ``omega_ib_b``; the Earth and
 transport rates (< 1e-4 rad/s) it contains add < 2 mm/s at 20 m. Heave is
 referenced to the level ship: a static list or trim shows at a point as the
-constant depth change it really causes. Flags (``*_settled``) are per block
-(the processor's blocks are <= 50 ms in the daemon).
+constant depth change it really causes. Flags are per epoch and nothing depends
+on how the epochs are split into blocks (daemon and replay agree).
 """
 from __future__ import annotations
 
@@ -40,14 +42,107 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import earth
-from .heave import RealtimeHeave, SurgeSway
+from .heave import RealtimeHeave
 from .heave_auto import TILT_SIGMA_RAD, AutoHeave
 from .heave_delayed import DelayedHeave, DivergenceMonitor
 from .rotation import euler_to_dcm
 
 Array = NDArray[np.float64]
 Vec3 = tuple[float, float, float]
-MAX_POINTS = 5                       # the CG and up to four monitoring points
+MAX_POINTS = 5                        # the CG and up to four monitoring points
+TURN_RATE_RAD_S = math.radians(0.3)   # |yaw rate| (5 s mean) above this: turning
+MANOEUVRE_ACCEL_MPS2 = 0.05           # |low-frequency horizontal acceleration| above this: manoeuvring
+TURN_LP_S = 5.0                       # time constant of the yaw-rate mean
+MANOEUVRE_LP_S = 30.0                 # time constant of each of the two acceleration low passes
+
+
+class SurgeSway:
+    """Real-time surge and sway [m] and their rates [m/s] at the IMU point (the filter of :mod:`.heave`).
+
+    Definition: the horizontal displacement of the point about its mean track
+    (the path it would follow without wave motion: a straight line at constant
+    velocity, or a point in DP), expressed in the level heading frame: surge +
+    forward along the heading, sway + starboard. Each of the north and east
+    kinematic accelerations ``a_n = f_n`` (gravity has no horizontal component)
+    goes through its own :class:`RealtimeHeave` (same ``G``, period, damping and
+    settling), and the displacement is rotated by the current heading:
+    ``surge = cos(psi) x_N + sin(psi) x_E``, ``sway = -sin(psi) x_N + cos(psi) x_E``.
+    Integrating in the navigation frame keeps a steady course free of the
+    rotating-frame terms; the heading error of the MRU cancels (the same heading
+    rotates ``f`` to ``n`` and back).
+
+    A manoeuvre is low-frequency horizontal acceleration the high pass cannot
+    tell from waves (a 3 deg/s turn at 10 m/s is 0.5 m/s^2 for minutes): while
+    the yaw rate (``TURN_LP_S`` mean) exceeds ``TURN_RATE_RAD_S`` or the
+    horizontal acceleration after two first-order low passes of ``MANOEUVRE_LP_S``
+    exceeds ``MANOEUVRE_ACCEL_MPS2``, both filters are held in their restart gear
+    (short corner, see :mod:`.heave`) and ``settled`` is False; it is True again
+    one settling time after the manoeuvre. Tilt errors leak ``g eps`` into the
+    horizontal acceleration: a MEMS MRU's slow tilt error of ~0.02 deg is 3 mm/s^2
+    at periods of minutes, which the inversion zone of this filter turns into
+    metres of surge and sway. :class:`MotionPoints` therefore uses this filter only
+    as the fallback and for the manoeuvre detection, and the adaptive estimate of
+    :mod:`.heave_auto` (whose noise model includes that tilt error) once the sea is
+    measured.
+    """
+
+    def __init__(self, period_s: float = 18.0, damping: float = 0.9, max_gap_s: float = 0.1) -> None:
+        self._n = RealtimeHeave(period_s, damping, max_gap_s=max_gap_s)
+        self._e = RealtimeHeave(period_s, damping, max_gap_s=max_gap_s)
+        self._yaw_lp = 0.0
+        self._acc_lp = [0.0, 0.0, 0.0, 0.0]                  # (N, E) after the first, then the second pass
+        self.manoeuvring = False
+
+    @property
+    def settled(self) -> bool:
+        """True when both axes are settled and no manoeuvre is under way."""
+        return self._n.settled and self._e.settled and not self.manoeuvring
+
+    @property
+    def period_s(self) -> float:
+        return self._n.period_s
+
+    def set_period(self, period_s: float) -> None:
+        """Follow the heave period (e.g. the heave filter's auto period)."""
+        self._n.set_period(period_s)
+        self._e.set_period(period_s)
+
+    def update(self, a_north: float, a_east: float, heading: float, yaw_rate: float,
+               dt_s: float) -> tuple[float, float, float, float]:
+        """One sample -> ``(surge, sway, surge_rate, sway_rate)``; NaN without a heading."""
+        x_n, x_e, v_n, v_e = self.update_ne(a_north, a_east, yaw_rate, dt_s)
+        (surge, sway), (surge_rate, sway_rate) = to_heading_frame(x_n, x_e, heading), \
+            to_heading_frame(v_n, v_e, heading)
+        return surge, sway, surge_rate, sway_rate
+
+    def update_ne(self, a_north: float, a_east: float, yaw_rate: float,
+                  dt_s: float) -> tuple[float, float, float, float]:
+        """One sample -> the north and east displacement and rate ``(x_n, x_e, v_n, v_e)`` before the rotation."""
+        x_n, v_n = self._n.update(a_north, dt_s)
+        x_e, v_e = self._e.update(a_east, dt_s)
+        self._detect(a_north, a_east, yaw_rate, dt_s)
+        return x_n, x_e, v_n, v_e
+
+    def _detect(self, a_north: float, a_east: float, yaw_rate: float, dt_s: float) -> None:
+        if math.isfinite(yaw_rate) and dt_s < 1.0:
+            self._yaw_lp += dt_s / TURN_LP_S * (yaw_rate - self._yaw_lp)
+        if math.isfinite(a_north) and math.isfinite(a_east) and dt_s < 1.0:
+            k, lp = dt_s / MANOEUVRE_LP_S, self._acc_lp
+            lp[0] += k * (a_north - lp[0])
+            lp[1] += k * (a_east - lp[1])
+            lp[2] += k * (lp[0] - lp[2])
+            lp[3] += k * (lp[1] - lp[3])
+        self.manoeuvring = (abs(self._yaw_lp) > TURN_RATE_RAD_S
+                            or math.hypot(self._acc_lp[2], self._acc_lp[3]) > MANOEUVRE_ACCEL_MPS2)
+        if self.manoeuvring:
+            self._n.restart()
+            self._e.restart()
+
+
+def to_heading_frame(north: float, east: float, heading: float) -> tuple[float, float]:
+    """``(forward, starboard) = (cos psi n + sin psi e, -sin psi n + cos psi e)``; NaN without a heading."""
+    c, s = math.cos(heading), math.sin(heading)
+    return c * north + s * east, -s * north + c * east
 
 
 @dataclass(frozen=True)
@@ -194,10 +289,12 @@ class MotionPoints:
     displacement. Surge and sway always use the adaptive :class:`AutoHeave`
     estimate (with the MRU's slow tilt error in its noise model) once the sea is
     measured: the complementary filter lets a MEMS unit's tilt error of a few
-    0.01 deg through as metres of surge and sway. They are settled only then, not
-    manoeuvring, and the spectrum is measured again after a manoeuvre
+    0.01 deg through as metres of surge and sway. They are settled only then and
+    when not manoeuvring; a manoeuvre makes them measure the sea again
     (``2 delay + AUTO_SEGMENT_S`` later). With ``cfg.auto`` the heave too is
-    adaptive, and the complementary heave period follows the sea.
+    adaptive (the complementary filter keeps its configured period and is the
+    fallback). Every flag is per epoch and every change happens at an epoch fixed
+    by the data, so the result does not depend on how the epochs come in blocks.
     """
 
     def __init__(self, cfg: MotionConfig, realtime: RealtimeHeave | None = None) -> None:
@@ -212,9 +309,15 @@ class MotionPoints:
         self.auto = {ax: AutoHeave(cfg.damping, psd, self.delayed[ax].bin_s, TILT_SIGMA_RAD) for ax in AXES[1:]}
         if cfg.auto and realtime is not None:
             self.auto["down"] = AutoHeave(cfg.damping, psd, self.delayed["down"].bin_s)
-            realtime.set_period(realtime.period_s)         # the period is driven from here from now on
+            realtime.set_period(realtime.period_s)         # fixed: stops its internal auto estimate
         self._history = _History(3 + 2 * len(self.names), cfg.delay_s + 5.0)
         self._t_prev: float | None = None
+        self._t_restart = -math.inf                         # data time of the heave filter's last restart
+
+    @property
+    def auto_period_s(self) -> float:
+        """The complementary heave period the measured sea calls for (auto mode; NaN until measured)."""
+        return self.auto["down"].period_s if "down" in self.auto else math.nan
 
     def update(self, t: Array, roll: Array, pitch: Array, heading: Array, rate_b: Array, f_n: Array,
                a_down: Array, heave: Array, heave_rate: Array, lat: Array, lon: Array, h: Array,
@@ -222,26 +325,20 @@ class MotionPoints:
         """One block of N epochs (arrays as in the processor's MRU and navigator blocks) -> :class:`MotionBlock`.
 
         ``heave``/``heave_rate`` are the complementary filter's values at the IMU,
-        from the :class:`RealtimeHeave` given at construction (its ``settled`` and
-        period are read here; in auto mode its period is set here, and the
-        block's ``heave``/``heave_rate`` become the adaptive estimate once designed).
+        from the :class:`RealtimeHeave` given at construction (its settling is read
+        here); in auto mode the block's ``heave``/``heave_rate`` become the adaptive
+        estimate once designed.
         """
         n, ok = t.size, np.isfinite(roll)
         acc = {"down": a_down, "north": np.where(ok, f_n[:, 0], math.nan), "east": np.where(ok, f_n[:, 1], math.nan)}
         delayed = {ax: self.delayed[ax].update(t, acc[ax]) for ax in AXES}
+        settled = self._heave_settled(t, a_down, heave)
         heave, heave_rate, adaptive = self._adapt("down", t, a_down, heave, heave_rate)
-        rt = self.realtime
-        if "down" in self.auto and rt is not None and math.isfinite(self.auto["down"].period_s):
-            rt.set_period(self.auto["down"].period_s)
-        settled = bool(rt.settled) if rt is not None else True
-        period = rt.period_s if rt is not None else self.cfg.period_s
-        self.surge_sway.set_period(period)
-        x_n, x_e = self._surge_sway_ne(t, acc["north"], acc["east"], yaw_rate(roll, pitch, rate_b))
+        x_n, x_e, ss_settled = self._surge_sway_ne(t, acc["north"], acc["east"], yaw_rate(roll, pitch, rate_b))
         cos_psi, sin_psi = np.cos(heading), np.sin(heading)
         surge, sway = heading_frame(x_n, x_e, cos_psi, sin_psi)
-        ss_settled = self.surge_sway.settled and self.auto["north"].active and self.auto["east"].active
         disp, vel_lv, off_n, vel_n_lever = lever_terms(roll, pitch, heading, rate_b, self.levers_b)
-        self._history.add(t, np.column_stack([heave if settled else np.full(n, math.nan), cos_psi, sin_psi,
+        self._history.add(t, np.column_stack([np.where(settled, heave, math.nan), cos_psi, sin_psi,
                                               disp[..., 2], vel_lv[..., 2]]))
         t_del, past = delayed["down"][0], self._history.at(delayed["down"][0])
         d_surge, d_sway = heading_frame(delayed["north"][1], delayed["east"][1], past[:, 1], past[:, 2])
@@ -249,10 +346,11 @@ class MotionPoints:
         p = len(self.names)
         lat_p, lon_p, h_p = place(lat, lon, h, off_n)
         x_del, v_del = delayed["down"][1], delayed["down"][2]
+        period = self.realtime.period_s if self.realtime is not None else self.cfg.period_s
         return MotionBlock(
             heave=heave, heave_rate=heave_rate, heave_adaptive=adaptive, surge=surge, sway=sway,
-            heave_period=np.full(n, period), heave_settled=np.full(n, settled),
-            surge_sway_settled=np.full(n, ss_settled), delayed_t=t_del, delayed_heave=x_del,
+            heave_period=np.full(n, period), heave_settled=settled,
+            surge_sway_settled=ss_settled, delayed_t=t_del, delayed_heave=x_del,
             delayed_heave_rate=v_del, delayed_surge=d_surge, delayed_sway=d_sway, heave_divergence=rms,
             divergence_alarm=alarm, point_heave=heave[:, None] + disp[..., 2],
             point_heave_rate=heave_rate[:, None] + vel_lv[..., 2],
@@ -262,30 +360,43 @@ class MotionPoints:
             point_vel_n=vel_n[:, None, :] + vel_n_lever, point_lat=lat_p, point_lon=lon_p, point_h=h_p,
             names=self.names)
 
+    def _heave_settled(self, t: Array, a_down: Array, heave: Array) -> Array:
+        """Per epoch: the heave filter had run ``settling_time_s`` since its last restart (which it dates)."""
+        rt = self.realtime
+        if rt is None:
+            return np.isfinite(heave)
+        used = t[np.isfinite(a_down)]
+        t_restart = float(used[-1]) - rt.time_since_restart_s if used.size else self._t_restart
+        since = np.where(t >= t_restart, t - t_restart, t - self._t_restart)
+        self._t_restart = t_restart
+        return np.isfinite(heave) & (since >= rt.settling_time_s - 1e-6)
+
     def _adapt(self, axis: str, t: Array, acc: Array, x: Array, v: Array) -> tuple[Array, Array, Array]:
-        """Auto mode: feed the sea estimate of ``axis``; its adaptive estimate where designed, else ``x, v``."""
+        """Feed the sea estimate of ``axis``; its adaptive estimate where designed, else ``x, v``."""
         auto, dl = self.auto.get(axis), self.delayed[axis]
         if auto is None:
             return x, v, np.zeros(t.size, dtype=bool)
-        auto.add_delayed(dl.new_outputs)
+        auto.add_delayed(dl.new_outputs, dl.new_outputs_k0, dl.m)
         return auto.update(t, acc, dl.new_bins, dl.new_bins_k0, x, v)
 
-    def _surge_sway_ne(self, t: Array, a_n: Array, a_e: Array, psi_dot: Array) -> tuple[Array, Array]:
-        """Complementary north/east displacement per epoch, then the adaptive one in auto mode."""
-        n = t.size
-        out = np.full((n, 4), math.nan)
+    def _surge_sway_ne(self, t: Array, a_n: Array, a_e: Array, psi_dot: Array) -> tuple[Array, Array, Array]:
+        """North/east displacement per epoch (adaptive where designed) and the settled flag."""
+        n, ss = t.size, self.surge_sway
+        out, flags = np.full((n, 4), math.nan), np.zeros((n, 2), dtype=bool)
         a_nl, a_el, rl = a_n.tolist(), a_e.tolist(), psi_dot.tolist()
-        upd = self.surge_sway.update_ne
         for i, ti in enumerate(t.tolist()):
             if self._t_prev is not None and ti > self._t_prev:
-                out[i] = upd(a_nl[i], a_el[i], rl[i], ti - self._t_prev)
+                out[i] = ss.update_ne(a_nl[i], a_el[i], rl[i], ti - self._t_prev)
             self._t_prev = ti
-        if self.surge_sway.manoeuvring:
+            flags[i] = ss.settled, ss.manoeuvring
+        if flags[:, 1].any():                               # a manoeuvre: measure the sea again
+            k = np.floor(t[flags[:, 1]] / self.delayed["north"].bin_s).astype(int)
             for ax in AXES[1:]:
-                self.auto[ax].restart(2.0 * self.cfg.delay_s)
-        x_n, _, _ = self._adapt("north", t, a_n, out[:, 0], out[:, 2])
-        x_e, _, _ = self._adapt("east", t, a_e, out[:, 1], out[:, 3])
-        return x_n, x_e
+                self.auto[ax].restart(int(k[0]), self.delayed[ax].m)
+                self.auto[ax].restart(int(k[-1]), self.delayed[ax].m)
+        x_n, _, ok_n = self._adapt("north", t, a_n, out[:, 0], out[:, 2])
+        x_e, _, ok_e = self._adapt("east", t, a_e, out[:, 1], out[:, 3])
+        return x_n, x_e, flags[:, 0] & ok_n & ok_e
 
 
 POINT_QUANTITIES = ("heave", "heave_rate", "surge", "sway", "delayed_heave", "delayed_heave_rate",

@@ -220,12 +220,32 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, stream=sys.stderr,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     try:
-        return COMMANDS[args.command](args)
+        rc = COMMANDS[args.command](args)
     except SeapathError as e:
         print(f"seapath {args.command}: error: {e}", file=sys.stderr)
-        return EXIT_USAGE
+        rc = EXIT_USAGE
     except KeyboardInterrupt:
-        return 130
+        rc = 130
+    if argv is None and args.command in ("run", "console"):
+        _exit_without_finalisation(rc)
+    return rc
+
+
+def _exit_without_finalisation(rc: int) -> None:
+    """End ``seapath run``/``console`` once everything is flushed and closed.
+
+    eclipse-zenoh's runtime threads can abort the interpreter's finalisation ("FATAL:
+    exception not rethrown", exit 134) after a run of more than about 20 s, although the
+    session and the link thread were closed cleanly. The daemon has by then closed its
+    recordings, solution file, outputs and the smoother process, so the process ends here.
+    """
+    import os
+    from multiprocessing import util
+    util._exit_function()           # multiprocessing's own atexit: finalisers, children (releases semaphores)
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(rc)
 
 
 if __name__ == "__main__":

@@ -87,7 +87,7 @@ class AidingSection:
 class HeaveSection:
     period_s: float = _key(18.0, 2.0, 60.0, doc="longest wave period held to 5 %; the cut-off is 3.87 times it")
     damping: float = _key(0.9, 0.6, 1.2, doc="damping of the three filter sections")
-    auto: bool = _key(False, doc="adapt the period to the sea: least predicted error from the delayed-heave "
+    auto: bool = _key(True, doc="adapt the period to the sea: least predicted error from the delayed-heave "
                       "spectrum and the accelerometer noise")
     delayed_heave_delay_s: float = _key(150.0, 60.0, 600.0, doc="delay of the two-sided (delayed) heave; "
                                         "periods up to about delay / 5.5 are kept to 1 %")

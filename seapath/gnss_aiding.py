@@ -176,6 +176,10 @@ class ProcessSmoother:
         self.proc.join(timeout=2.0)
         if self.proc.is_alive():
             self.proc.terminate()
+            self.proc.join(timeout=1.0)
+        for q in (self.inq, self.outq):
+            q.cancel_join_thread()
+            q.close()
 
 
 class _AttitudeHistory:
