@@ -44,6 +44,7 @@ from numpy.typing import NDArray
 from . import earth
 from .calibration import ImuCalibration
 from .gyro_kf import GyroErrorKf, GyroKfNoise
+from .rotation import quat_to_dcm
 from .strapdown import (Quat, Vec, attitude_update, coning_rotation, cross, euler_to_quat, exp_series,
                         qmul, qnormalize, quat_to_euler, rotate, sculling_dv)
 from .types import CourseOverGround, Heading, SpeedLog
@@ -371,7 +372,7 @@ class Mru:
         fN = f[0] - man[0] - cor[0]
         fE = f[1] - man[1] - cor[1]
         z_tilt = np.array([-fE / self._g, fN / self._g])              # eq. (9), derived signs
-        C = _dcm(self.q)
+        C = quat_to_dcm(self.q)
         self.kf.predict(T, C)
         if t > self.external_until:
             self._update_tilt(z_tilt, T)
@@ -551,15 +552,6 @@ class Mru:
 
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def _dcm(q: Quat) -> Array:
-    w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 class _BlockBuilder:

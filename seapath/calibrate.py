@@ -41,12 +41,6 @@ from .fusion.calibration import ImuCalibration, MagCalibration, TriadCalibration
 
 Array = NDArray[np.float64]
 DEG = math.pi / 180.0
-SCHEDULE_COLUMNS = "name t_start_s t_end_s setpoint_C roll_deg pitch_deg yaw_deg table_rate_deg_s".split()
-FACES = {"+x": (0.0, -90.0, 0.0), "-x": (0.0, 90.0, 0.0), "+y": (90.0, 0.0, 0.0), "-y": (-90.0, 0.0, 0.0),
-         "+z": (0.0, 0.0, 0.0), "-z": (180.0, 0.0, 0.0)}
-"""Static faces: the named body axis points down; (roll, pitch, yaw) deg."""
-CORNER_PITCH_DEG = math.degrees(math.asin(1.0 / math.sqrt(3.0)))
-MIN_SAMPLES = 5
 
 from .calplan import (  # noqa: F401 - the plan and session API, re-exported
     SCHEDULE_COLUMNS,

@@ -33,7 +33,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .fusion import rotation
-from .fusion.mru import Mru, MruBlock, _dcm
+from .fusion.mru import Mru, MruBlock
+from .fusion.rotation import quat_to_dcm
 from .fusion.navigator import PositionTracker
 from .fusion.smoother import GnssSmoother, SmootherConfig, SmootherEstimate
 from .fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading
@@ -265,14 +266,14 @@ class GnssAiding:
             # the attitude prior for the first state and for restarts after a divergence
             sig = self.mru.kf.sigma_attitude
             s_head = float(sig[2]) if self.mru.heading_known else 3.0
-            self.link.send("init", _dcm(self.mru.q), max(float(max(sig[0], sig[1])), 0.5 * DEG), s_head)
+            self.link.send("init", quat_to_dcm(self.mru.q), max(float(max(sig[0], sig[1])), 0.5 * DEG), s_head)
             self._initialised, self._t_init = True, float(t[-1])
         self._seq += 1
         self.link.send("imu", self._seq, np.asarray(t), np.asarray(mb.dtheta_b), np.asarray(mb.dv_b))
         if t[-1] - self._t_tilt >= 1.0 and t[-1] > self.mru.external_until:
             # the MRU erects on gravity by itself (no fresh feedback): its tilt bounds the coasting graph
             sig = self.mru.kf.sigma_attitude
-            self.link.send("tilt", float(t[-1]), _dcm(self.mru.q), float(max(sig[0], sig[1])))
+            self.link.send("tilt", float(t[-1]), quat_to_dcm(self.mru.q), float(max(sig[0], sig[1])))
             self._t_tilt = float(t[-1])
         # deterministic schedule, the same live and in replay: what the smoother made of IMU
         # message m is applied right after m is sent (inline: at once; in its own process: the

@@ -22,8 +22,8 @@ from .fusion.heave import RealtimeHeave
 from .gnss_aiding import GnssAiding, make_link
 from .fusion.lever import MotionBlock, MotionPoints, snapshot_values
 from .fusion.mru import NOMINAL, Mru
+from .fusion.rotation import quat_to_dcm
 from .fusion.navigator import QUALITY_DR, QUALITY_NONE, PositionTracker
-from .fusion.strapdown import rotate
 from .fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading, SpeedLog, UtcTime
 
 log = logging.getLogger(__name__)
@@ -199,8 +199,7 @@ class Processor:
     def _C_nb(self) -> Array | None:
         if not self.mru.levelled:
             return None
-        from .fusion.mru import _dcm
-        return _dcm(self.mru.q)
+        return quat_to_dcm(self.mru.q)
 
     def _on_fix(self, fix: GnssFix) -> None:
         if self.gnss is not None:
