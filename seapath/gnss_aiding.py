@@ -8,8 +8,13 @@ smoother therefore runs behind a link with two transports of one interface:
   synchronously (replay, tests: deterministic, as fast as possible);
 * :class:`ProcessSmoother` runs it in its own process (the daemon): inputs go
   through a bounded queue that never blocks (a full queue is counted as
-  dropped), estimates come back through a second queue and are applied when the
-  processor next polls, typically one block (50 ms) later.
+  dropped), estimates come back through a second queue.
+
+Messages travel in batches, one round trip per GNSS epoch (and per 0.25 s of
+IMU in an outage), not one per IMU sample: :meth:`GnssAiding.on_imu` says when.
+The answer to a batch is applied by :meth:`GnssAiding.settle`, which the
+processor calls before the next IMU segment or record and the daemon calls
+right after writing the segment's telegrams.
 
 Feedback (the paper's Seapath extension): for each online estimate at epoch
 ``t_k`` the attitude error ``eps = Log(C_sm C_mru(t_k)^T)`` (the MRU attitude at
@@ -54,9 +59,9 @@ class InlineSmoother:
         self.late = 0
 
     def send(self, kind: str, *payload: Any) -> None:
-        if kind == "imu":
-            seq, *rest = payload
-            self._done[seq] = dispatch(self.sm, kind, tuple(rest))
+        if kind == "batch":
+            seq, items = payload
+            self._done[seq] = dispatch_batch(self.sm, items)
         else:
             dispatch(self.sm, kind, payload)
 
@@ -87,6 +92,14 @@ def dispatch(sm: GnssSmoother, kind: str, payload: tuple) -> list[SmootherEstima
     return []
 
 
+def dispatch_batch(sm: GnssSmoother, items: list[tuple[str, tuple]]) -> list[SmootherEstimate]:
+    """Apply a batch of messages in order; the estimates its IMU messages produced."""
+    out: list[SmootherEstimate] = []
+    for kind, payload in items:
+        out.extend(dispatch(sm, kind, payload))
+    return out
+
+
 def _worker(cfg: SmootherConfig, inq: Any, outq: Any) -> None:
     sm = GnssSmoother(cfg)
     n = 0
@@ -94,13 +107,13 @@ def _worker(cfg: SmootherConfig, inq: Any, outq: Any) -> None:
         kind, payload = inq.get()
         if kind == "stop":
             break
-        if kind == "imu":
-            seq, *rest = payload
-            outq.put(("done", (seq, dispatch(sm, kind, tuple(rest)))))
+        if kind == "batch":
+            seq, items = payload
+            outq.put(("done", (seq, dispatch_batch(sm, items))))
         else:
             dispatch(sm, kind, payload)
         n += 1
-        if n % 200 == 0:
+        if n % 20 == 0:
             outq.put(("stats", sm.stats()))
     outq.put(("stats", sm.stats()))
 
@@ -233,6 +246,10 @@ class GnssAiding:
         self._initialised = False
         self._t_init = -math.inf
         self._seq = 0
+        self._outbox: list[tuple[str, tuple]] = []      # messages for the smoother's next batch
+        self._t_batch0: float | None = None             # first IMU epoch in the outbox
+        self._epoch_waiting = False                     # a GNSS record is in the outbox
+        self._due: list[tuple[int, float]] = []         # (batch, its last IMU epoch) awaiting settle()
         self.wait_s = 0.02          # how long to wait for the smoother's answer (median 0.7 ms, p99 6.5 ms)
         self._t_tilt = -math.inf
         self.max_coast_feedback_s = 2.0
@@ -258,6 +275,8 @@ class GnssAiding:
             heading_sigma_default_rad=cfg.aiding.heading_sigma_deg * DEG)
 
     # ---------------------------------------------------------------- inputs
+    BATCH_S = 0.25      # IMU held for the smoother at most this long (coasting states are made each second)
+
     def on_imu(self, t: Array, mb: MruBlock) -> None:
         self.history.add(t, mb)
         if not self.mru.levelled or mb.dtheta_b is None:
@@ -266,36 +285,57 @@ class GnssAiding:
             # the attitude prior for the first state and for restarts after a divergence
             sig = self.mru.kf.sigma_attitude
             s_head = float(sig[2]) if self.mru.heading_known else 3.0
-            self.link.send("init", quat_to_dcm(self.mru.q), max(float(max(sig[0], sig[1])), 0.5 * DEG), s_head)
+            self._post("init", quat_to_dcm(self.mru.q), max(float(max(sig[0], sig[1])), 0.5 * DEG), s_head)
             self._initialised, self._t_init = True, float(t[-1])
-        self._seq += 1
-        self.link.send("imu", self._seq, np.asarray(t), np.asarray(mb.dtheta_b), np.asarray(mb.dv_b))
+        self._post("imu", np.asarray(t), np.asarray(mb.dtheta_b), np.asarray(mb.dv_b))
+        if self._t_batch0 is None:
+            self._t_batch0 = float(t[0])
         if t[-1] - self._t_tilt >= 1.0 and t[-1] > self.mru.external_until:
             # the MRU erects on gravity by itself (no fresh feedback): its tilt bounds the coasting graph
             sig = self.mru.kf.sigma_attitude
-            self.link.send("tilt", float(t[-1]), quat_to_dcm(self.mru.q), float(max(sig[0], sig[1])))
+            self._post("tilt", float(t[-1]), quat_to_dcm(self.mru.q), float(max(sig[0], sig[1])))
             self._t_tilt = float(t[-1])
-        # deterministic schedule, the same live and in replay: what the smoother made of IMU
-        # message m is applied right after m is sent (inline: at once; in its own process: the
-        # daemon waits at most wait_s for it, and a late result is applied when it comes, counted).
-        # Applying a block later was measured to destabilise the feedback (circle: roll 0.028 -> 0.08
-        # deg, growing); see ARCHITECTURE.md.
-        self.apply(self.link.results(self._seq, self.wait_s), float(t[-1]))
+        # Messages go to the smoother in batches, one round trip each: a batch ends with the
+        # first IMU segment after a GNSS record (it makes the epoch's state: an estimate comes
+        # back), or after BATCH_S of IMU. Its answer is applied after that segment and before
+        # anything else reaches the core (settle(); the daemon first writes the segment's
+        # telegrams, so the wait for the smoother process, at most wait_s, is not on the
+        # sample-to-telegram path). The boundaries depend on the data only, so a recording
+        # replays to the same bytes; a late answer is applied when it comes, counted. Applying
+        # an answer a block later was measured to destabilise the feedback (circle: roll 0.028 ->
+        # 0.08 deg, growing); see ARCHITECTURE.md.
+        if self._epoch_waiting or t[-1] - self._t_batch0 >= self.BATCH_S:
+            self._seq += 1
+            self.link.send("batch", self._seq, self._outbox)
+            self._due.append((self._seq, float(t[-1])))
+            self._outbox, self._t_batch0, self._epoch_waiting = [], None, False
+
+    def _post(self, kind: str, *payload: Any) -> None:
+        self._outbox.append((kind, payload))
+
+    def settle(self) -> None:
+        """Apply what the smoother made of the batches sent (waits at most ``wait_s`` for each)."""
+        while self._due:
+            seq, t_sent = self._due.pop(0)
+            self.apply(self.link.results(seq, self.wait_s), t_sent)
 
     def on_fix(self, fix: GnssFix) -> None:
-        self.link.send("fix", fix)
+        self._post("fix", fix)
+        self._epoch_waiting = True
 
     def on_velocity(self, v: GnssVelocity) -> None:
-        self.link.send("vel", v)
+        self._post("vel", v)
+        self._epoch_waiting = True
 
     def on_course(self, c: CourseOverGround) -> None:
         """RMC/VTG: a horizontal velocity (no vertical component)."""
         if math.isfinite(c.speed) and math.isfinite(c.course):
             v = (c.speed * math.cos(c.course), c.speed * math.sin(c.course), math.nan)
-            self.link.send("vel", GnssVelocity(c.t, v))
+            self.on_velocity(GnssVelocity(c.t, v))
 
     def on_heading(self, h: Heading) -> None:
-        self.link.send("heading", h)
+        self._post("heading", h)
+        self._epoch_waiting = True
 
     # ---------------------------------------------------------------- feedback
     def apply(self, estimates: list[SmootherEstimate], t_now: float) -> None:

@@ -114,6 +114,8 @@ class Snapshot:
     heave_divergence_m: float = math.nan
     heave_divergence_alarm: bool = False
     points: dict = field(default_factory=dict)   # name -> {"heave": ..., "lat": ...} (fusion.lever.snapshot_values)
+    health: str = "NOMINAL"               # solution health (seapath.health; the daemon sets it)
+    imu_health: str = "NOMINAL"           # the IMU's health: DEGRADED reduces the attitude flags
 
 
 class Processor:
@@ -168,6 +170,7 @@ class Processor:
             if i1 > i0:
                 blocks.append(self._run_imu(imu.slice(i0, i1)))
                 i0 = i1
+            self.settle()
             self._apply(ev)
         if i0 < n:
             blocks.append(self._run_imu(imu.slice(i0, n)))
@@ -175,14 +178,22 @@ class Processor:
             return self._run_imu(imu)
         return blocks[0] if len(blocks) == 1 else SolutionBlock.concat(blocks)
 
+    def settle(self) -> None:
+        """Apply the smoother's answer to the last IMU segment (the daemon calls it after writing
+        that segment's telegrams; otherwise it happens before the next segment or record)."""
+        if self.gnss is not None:
+            self.gnss.settle()
+
     def close(self) -> None:
         """Stop the smoother worker (if any); log its statistics."""
+        self.settle()
         if self.gnss is not None:
             log.info("smoother: %s", {k: round(v, 3) for k, v in self.gnss.stats().items()})
             self.gnss.close()
 
     def flush_events(self) -> None:
         """Apply the records still held back (end of a replay)."""
+        self.settle()
         while self._pending:
             self._apply(self._pending.pop(0)[2])
 
@@ -250,6 +261,7 @@ class Processor:
         return SolutionBlock.concat([self._run_segment(imu.slice(a, b)) for a, b in zip(cuts[:-1], cuts[1:])])
 
     def _run_segment(self, imu: ImuArrays) -> SolutionBlock:
+        self.settle()
         mag = imu.mag if "magnetic" in self.aiding else None
         mb = self.mru.add_imu_block(imu.t, imu.dtheta, imu.dv, imu.temperature, mag)
         if self.gnss is not None:
@@ -314,7 +326,13 @@ class Processor:
 
 
 def psxn20_quality(s: Snapshot) -> tuple[int, int, int, int]:
-    """``$PSXN,20`` flags (0 normal, 1 reduced, 2 invalid) for horizontal, height, heading, roll/pitch."""
+    """``$PSXN,20`` flags (0 normal, 1 reduced, 2 invalid) for horizontal, height, heading, roll/pitch.
+
+    The solution health INVALID (the IMU stopped) makes every flag 2; an IMU that is
+    DEGRADED (late or rejected samples) reduces the attitude and heading flags to 1.
+    """
+    if s.health == "INVALID":
+        return 2, 2, 2, 2
     if s.quality == QUALITY_NONE or not math.isfinite(s.lat):
         horiz = 2
     elif s.quality == QUALITY_DR:
@@ -327,4 +345,6 @@ def psxn20_quality(s: Snapshot) -> tuple[int, int, int, int]:
     else:
         rp = 0 if s.status == NOMINAL else 1
         head = 0 if (s.status == NOMINAL and s.heading_aided) else (1 if s.heading_known else 2)
+        if s.imu_health != "NOMINAL":
+            rp, head = max(rp, 1), max(head, 1)
     return horiz, height, head, rp
