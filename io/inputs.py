@@ -25,11 +25,14 @@ Assumptions:
   log. Others are counted ``not_for_role``.
 * IMU frames with a fault bit (GYRO_FAULT, ACCEL_FAULT, INERTIAL_ABSENT) are
   not navigated on (``imu_fault_frames``); the processor sees the gap.
+* A frame input's clock that goes back (the unit restarted) is rebased to
+  continue from its receive time (``imu_time_rebased``), so navigation goes on.
 * 1PPS edges (``pps`` chunks of a gnss input) sharpen the UTC mapping
   (:class:`~seapath.io.timebase.UtcClock`).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import Counter
 from dataclasses import dataclass, field
@@ -45,6 +48,7 @@ from seapath.io.streams import LineSplitter
 from seapath.io.timebase import ClockOffset, UtcClock
 from seapath.io.transports import DATA, PPS, Chunk
 
+_NOT_BAD = frozenset({"accepted", "unknown_sentence", "ignored"})
 ROLES = ("imu", "gnss", "heading", "speedlog", "magnetometer")
 FRAME_ROLES = ("imu", "magnetometer")
 ROLE_RECORDS: dict[str, tuple[type, ...]] = {
@@ -52,6 +56,7 @@ ROLE_RECORDS: dict[str, tuple[type, ...]] = {
     "heading": (Heading, RateOfTurn),
     "speedlog": (SpeedLog,),
 }
+ROLE_PRIMARY = {"gnss": GnssFix, "heading": Heading, "speedlog": SpeedLog}   # what makes a role's health
 
 
 @dataclass(frozen=True)
@@ -90,6 +95,15 @@ class _FrameInput:
         self.spec = spec
         self.decoder = ImuFrameDecoder()
         self.clock = ClockOffset()
+        self.good = 0                       # samples (or field readings) passed on
+        self.faults = 0                     # frames with a fault bit
+        self.rebase_s = 0.0                 # added to the sensor time after a restart of its clock
+        self.t_last = -math.inf             # the latest (rebased) frame time
+
+    def activity(self) -> tuple[int, int]:
+        """(good, bad) messages so far: bad are rejected or faulted frames."""
+        rejected = sum(v for k, v in self.decoder.counts.items() if k != "accepted")
+        return self.good, rejected + self.faults
 
     def health(self) -> dict[str, Any]:
         c = self.clock
@@ -105,6 +119,13 @@ class _NmeaInput:
         self.decoder = NmeaDecoder()
         self.assembler = NmeaGnssAssembler()
         self.tags = TagSequenceMonitor()
+        self.good = 0                       # the role's primary records passed on (ROLE_PRIMARY)
+
+    def activity(self) -> tuple[int, int]:
+        """(good, bad) messages so far: bad are rejected sentences (checksum, invalid data, ...);
+        sentences we do not use (unknown or ignored types, e.g. GSV) are neither."""
+        rejected = sum(v for k, v in self.decoder.counts.items() if k not in _NOT_BAD)
+        return self.good, rejected
 
     def health(self) -> dict[str, Any]:
         lost = sum(self.tags.lost.values())
@@ -150,16 +171,37 @@ class InputPipeline:
         for item in inp.decoder.feed(chunk.data, chunk.t_rx):
             if not isinstance(item, FrameResult):
                 continue
-            f = item.frame
+            f = self._rebased(inp, item)
             inp.clock.update(f.t, item.t_rx)
             if inp.spec.role == "magnetometer":
                 if math.isfinite(f.mag[0]) and math.isfinite(inp.clock.offset):
                     self._mag = (self.imu_clock.to_sensor(inp.clock.to_host(f.t)), f.mag)
+                    inp.good += 1
                 continue
             if f.status & FAULTS:
                 self.counts["imu_fault_frames"] += 1
+                inp.faults += 1
                 continue
+            inp.good += 1
             samples.append(f)
+
+    def _rebased(self, inp: _FrameInput, item: FrameResult) -> Any:
+        """The frame on the input's continuous time base.
+
+        A sensor clock that goes back by more than the clock estimator's ``reset_s``
+        (the unit restarted) would stop navigation until it passed its old time again:
+        from such a frame on, the input's times are shifted so that they continue from
+        the receive time through the last clock offset (counted, ``imu_time_rebased``).
+        """
+        f = item.frame
+        t = f.t + inp.rebase_s
+        if t < inp.t_last - inp.clock.reset_s:
+            host_to_sensor = item.t_rx - inp.clock.offset if math.isfinite(inp.clock.offset) else inp.t_last
+            inp.rebase_s += max(host_to_sensor, inp.t_last + 1e-3) - t
+            t = f.t + inp.rebase_s
+            self.counts["imu_time_rebased" if inp.spec.role == "imu" else "frame_time_rebased"] += 1
+        inp.t_last = max(inp.t_last, t)
+        return f if inp.rebase_s == 0.0 else dataclasses.replace(f, t=t)
 
     def _block(self, frames: list[Any]) -> ImuBlock | None:
         if not frames:
@@ -197,7 +239,12 @@ class InputPipeline:
                 elif isinstance(rec, UtcTime):
                     records.append(self.utc.utc(rec))
                 else:
+                    inp.good += isinstance(rec, ROLE_PRIMARY[inp.spec.role])
                     records.append(rec)
+
+    def activity(self) -> dict[str, tuple[int, int]]:
+        """Per input name: (good, bad) message counts so far (for the health states)."""
+        return {s.name: inp.activity() for s, inp in zip(self.specs, self.inputs)}
 
     def health(self) -> dict[str, Any]:
         out = {s.name: inp.health() for s, inp in zip(self.specs, self.inputs)}

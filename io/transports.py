@@ -70,6 +70,7 @@ class InputReader:
         self.last_error = ""
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"input-{name}", daemon=True)
+        self.wakeup: threading.Event | None = None     # set after each queued chunk (the daemon waits on it)
 
     # ---------------------------------------------------------------- consumer side
     def start(self) -> None:
@@ -109,6 +110,8 @@ class InputReader:
                 self.queue.put_nowait(chunk)
             self.counters["chunks"] += 1
             self.counters["bytes"] += len(chunk.data)
+            if self.wakeup is not None:
+                self.wakeup.set()
         except queue.Full:
             self.counters["dropped_chunks"] += 1
             self.counters["dropped_bytes"] += len(chunk.data)

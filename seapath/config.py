@@ -189,6 +189,21 @@ class LogSection:
     level: str = _key("INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
     status_interval_s: float = _key(1.0, 0.1, 3600.0)
     solution_file: bool = _key(True, doc="write the solution CSV next to the raw recording")
+    file_max_bytes: int = _key(10 * 2**20, 0, 2**40, doc="rotate <directory>/seapath.log at this size; "
+                               "0: never (logrotate alone rotates it)")
+    file_backups: int = _key(5, 1, 1000, doc="rotated log files kept: seapath.log.1 ... seapath.log.<n>")
+
+
+@dataclass(frozen=True)
+class HealthSection:
+    imu_invalid_after_s: float = _key(0.05, 0.01, 10.0, doc="no IMU sample for this long: outputs invalid "
+                                      "(degraded after 60 % of it)")
+    gnss_degraded_after_s: float = _key(1.5, 0.1, 600.0, doc="no accepted GNSS fix for this long: degraded")
+    gnss_invalid_after_s: float = _key(10.0, 0.2, 3600.0, doc="... invalid (position coasts on the IMU)")
+    heading_degraded_after_s: float = _key(2.0, 0.1, 600.0, doc="external heading (HDT/THS) late: degraded")
+    heading_invalid_after_s: float = _key(10.0, 0.2, 3600.0)
+    speedlog_degraded_after_s: float = _key(5.0, 0.1, 600.0)
+    speedlog_invalid_after_s: float = _key(30.0, 0.2, 3600.0)
 
 
 @dataclass(frozen=True)
@@ -234,6 +249,7 @@ class Config:
     recording: RecordingSection = field(default_factory=RecordingSection)
     output: tuple = field(default_factory=lambda: (OutputSection(),))
     log: LogSection = field(default_factory=LogSection)
+    health: HealthSection = field(default_factory=HealthSection)
     monitoring_point: tuple = field(default_factory=tuple)
     zenoh: ZenohSection = field(default_factory=ZenohSection)
     path: str = ""
@@ -242,6 +258,7 @@ class Config:
 _SECTIONS = {f.name: f for f in dataclasses.fields(Config) if f.name != "path"}
 _SECTION_TYPES = {"vessel": VesselSection, "imu": ImuSection, "mru": MruSection, "aiding": AidingSection,
                   "heave": HeaveSection, "smoother": SmootherSection, "source": SourceSection, "output": OutputSection, "log": LogSection,
+                  "health": HealthSection,
                   "monitoring_point": MonitoringPointSection, "input": InputSection,
                   "recording": RecordingSection, "zenoh": ZenohSection}
 _ARRAYS = ("input", "output")

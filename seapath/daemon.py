@@ -2,28 +2,38 @@
 
 Without a configuration it runs the built-in vessel simulator as its sensor
 source at real time, writes telegrams to stdout and a live one-line status to
-stderr. The loop, per block of sensor data (50 ms by default):
+stderr. One loop step:
 
-1. take the next block from the source: the simulator's IMU arrays and
-   time-tagged NMEA lines, or, with ``[[input]]`` sections, everything the
-   reader threads queued since the last step (drained without blocking,
-   recorded raw, decoded and time-stamped by :mod:`seapath.io.inputs`);
-2. decode the simulator's NMEA (counted rejections, never fatal) into typed records;
-3. push both through the :class:`~seapath.processor.Processor` (same as replay);
-4. emit each output port's telegrams at its rate on the sensor time base;
-5. write the solution CSV under ``logs/``; refresh the status line;
-6. sleep until wall-clock time catches up with sensor time (simulator), or
-   until the next 50 ms step (live inputs: ``--duration`` is then wall time).
+1. take the next block from the source: with ``[[input]]`` sections, the loop
+   sleeps until a reader thread queues data (or ``WATCHDOG_S`` passes), then
+   takes everything queued (drained without blocking, recorded raw, decoded
+   and time-stamped by :mod:`seapath.io.inputs`): at 200 Hz that is one IMU
+   sample per step. The simulator gives 50 ms blocks of IMU arrays and
+   time-tagged NMEA lines, decoded here (counted rejections, never fatal);
+2. push them through the :class:`~seapath.processor.Processor` (same as replay);
+3. update the health states (:mod:`seapath.health`: per sensor and for the
+   solution) and put them into the snapshot;
+4. write each output port's telegrams that fell due (sensor time base); while
+   the IMU is INVALID the invalid forms go on at their rates on the wall clock;
+5. only then let the processor take the smoother's answer to this block
+   (:meth:`~seapath.processor.Processor.settle`, a bounded wait for the smoother
+   process), so that wait is never between a sample and its telegram;
+6. write the solution CSV under ``logs/`` (flushed every second), queue the zenoh
+   publications, refresh the status line; the simulator sleeps until the wall
+   clock catches up with sensor time.
 
-Health (per input: bytes, frames, lost frames, rejections, queue drops,
-reconnects, clock offset and jitter; recording; per output: sent, dropped,
-TCP clients) is kept in :attr:`Daemon.health` and logged every minute and at stop.
+Latency (arrival of the oldest IMU chunk of a step to its telegrams written) and
+output gaps are kept in :attr:`Daemon.latency`. Health (states with reasons; per
+input: bytes, frames, rejections, queue drops, reconnects, clock offset; recording;
+per output: sent, dropped, TCP clients) is in :attr:`Daemon.health`, logged every
+minute and at stop, published on zenoh.
 
-SIGINT and SIGTERM only set a stop event; the loop ends within one block and
-closes its files cleanly.
+SIGINT and SIGTERM only set a stop event; the loop ends within one step and
+closes its files cleanly. SIGHUP reopens the log files (after logrotate).
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import signal
@@ -32,20 +42,26 @@ import threading
 import time
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
-from . import calfile, config as config_mod
+import numpy as np
+
+from . import calfile, config as config_mod, health as health_mod
+from .health import SensorHealth, SensorRule, SolutionHealth
+from .fusion.types import GnssFix, Heading, SpeedLog
 from .io.nmea_in import NmeaDecoder, NmeaGnssAssembler
 from .outputs import Publisher, check_section
-from .processor import Processor, Snapshot
-from .recording import NavStepper
+from .processor import Processor, Snapshot, SolutionBlock
+from .recording import NavStepper, input_specs
 from .solution import SolutionWriter
-from .sources import LiveSource, SimulatorSource
+from .sources import LiveSource, SimulatorSource, SourceBlock
 from .zenoh_link import ZenohLink
 
 log = logging.getLogger(__name__)
 DEG = 180.0 / math.pi
-LIVE_STEP_S = 0.05            # live inputs: one loop step per 50 ms of wall time
+WATCHDOG_S = 0.01             # live inputs: health checked at least this often without data
+FLUSH_INTERVAL_S = 1.0        # the solution CSV is flushed this often (readable after a kill -9)
+ZENOH_PUSH_S = 0.02           # solution blocks go to the zenoh publisher thread this often
 HEALTH_LOG_INTERVAL_S = 60.0  # health (inputs, recording, outputs) logged this often and at stop
 
 
@@ -56,90 +72,133 @@ def status_line(s: Snapshot, nmea_ok: int, nmea_bad: int) -> str:
     def f(x: float, fmt: str) -> str:
         return fmt % x if math.isfinite(x) else "---"
 
-    return (f"t {s.t:8.1f}  {s.status:9s} roll {f(s.roll * DEG, '%6.2f')} pitch {f(s.pitch * DEG, '%6.2f')} "
+    return (f"t {s.t:8.1f}  {s.health:8s} {s.status:9s} roll {f(s.roll * DEG, '%6.2f')} pitch {f(s.pitch * DEG, '%6.2f')} "
             f"hdg {f(s.heading * DEG, '%6.2f')} heave {f(s.heave, '%5.2f')} m  {lat} {lon} q{s.quality}  "
             f"nmea {nmea_ok} ok/{nmea_bad} bad")
+
+
+class LatencyStats:
+    """Sample-arrival-to-telegram latency and gaps between telegram writes [s], bounded memory."""
+
+    def __init__(self, keep: int = 1 << 17) -> None:
+        self.latency = np.zeros(keep)
+        self.gaps = np.zeros(keep)
+        self.n_latency = self.n_gaps = 0
+        self.max_latency_s = self.max_gap_s = 0.0
+        self.over_1ms = self.gaps_over_20ms = 0
+        self._t_last_write: float | None = None
+
+    def wrote(self, now: float, t_rx: float) -> None:
+        """Telegrams were written at ``now`` for a step whose oldest IMU chunk arrived at ``t_rx``."""
+        if self._t_last_write is not None:
+            gap = now - self._t_last_write
+            self.gaps[self.n_gaps % self.gaps.size] = gap
+            self.n_gaps += 1
+            self.max_gap_s = max(self.max_gap_s, gap)
+            self.gaps_over_20ms += gap > 0.020
+        self._t_last_write = now
+        if math.isfinite(t_rx):
+            lat = now - t_rx
+            self.latency[self.n_latency % self.latency.size] = lat
+            self.n_latency += 1
+            self.max_latency_s = max(self.max_latency_s, lat)
+            self.over_1ms += lat > 0.001
+
+    def summary(self) -> dict[str, float]:
+        """p50/p99/max in ms (percentiles over the last ``keep`` values, max and counts over all)."""
+        lat = self.latency[:min(self.n_latency, self.latency.size)]
+        gaps = self.gaps[:min(self.n_gaps, self.gaps.size)]
+        pct = (lambda a, q: float(np.percentile(a, q)) * 1e3 if a.size else math.nan)
+        return {"samples": self.n_latency, "latency_ms_p50": pct(lat, 50), "latency_ms_p99": pct(lat, 99),
+                "latency_ms_max": self.max_latency_s * 1e3, "latency_over_1ms": self.over_1ms,
+                "gap_ms_p50": pct(gaps, 50), "gap_ms_max": self.max_gap_s * 1e3,
+                "gaps_over_20ms": self.gaps_over_20ms}
+
+
+def build_health(cfg: config_mod.Config, clock: health_mod.Clock) -> SolutionHealth:
+    """The sensors' state machines: one per ``[[input]]`` (by name), or the simulator's four."""
+    h = cfg.health
+    try:
+        rules = {"imu": health_mod.imu_rule(h.imu_invalid_after_s),
+                 "gnss": SensorRule(h.gnss_degraded_after_s, h.gnss_invalid_after_s),
+                 "heading": SensorRule(h.heading_degraded_after_s, h.heading_invalid_after_s),
+                 "speedlog": SensorRule(h.speedlog_degraded_after_s, h.speedlog_invalid_after_s),
+                 "magnetometer": SensorRule(1.0, 10.0)}
+    except ValueError as e:
+        raise config_mod.ConfigError(f"[health]: {e} (each *_degraded_after_s at most its *_invalid_after_s)") \
+            from None
+    if cfg.input:
+        roles = [(spec.name, spec.role) for spec in input_specs(cfg)]
+    else:
+        roles = [(r, r) for r in ("imu", "gnss", "heading", "speedlog")]
+    imu = next(SensorHealth(n, rules[r]) for n, r in roles if r == "imu")
+    return SolutionHealth(clock, imu, [SensorHealth(n, rules[r]) for n, r in roles if r != "imu"])
+
+
+_RECORD_ROLE = {GnssFix: "gnss", Heading: "heading", SpeedLog: "speedlog"}
 
 
 class Daemon:
     def __init__(self, cfg: config_mod.Config, duration_s: float | None = None,
                  stdout: TextIO | None = None, stderr: TextIO | None = None,
-                 stop: threading.Event | None = None) -> None:
+                 stop: threading.Event | None = None, clock: health_mod.Clock = time.monotonic) -> None:
         self.cfg = cfg
         self.duration_s = duration_s
         self.stdout = stdout or sys.stdout
         self.stderr = stderr or sys.stderr
         self.stop = stop or threading.Event()
+        self.clock = clock
         for o in cfg.output:
             check_section(o)
         self.health: dict = {}
         self.snapshot: Snapshot | None = None       # the last solution epoch, after run()
+        self.latency = LatencyStats()
+        self.states: SolutionHealth | None = None   # the health state machines, after start
+        self.log_files: Any = None                  # seapath.logsetup.LogFiles: reopened on SIGHUP
         self._link: ZenohLink | None = None         # [zenoh]: publications, queryables, liveliness
+        self._activity: dict[str, tuple[int, int]] = {}
+        self._proc: Processor | None = None
+        self._unhealthy_seen = 0
 
     def _install_signals(self) -> None:
         if threading.current_thread() is not threading.main_thread():
             return
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: self.stop.set())
+        if hasattr(signal, "SIGHUP"):
+            signal.signal(signal.SIGHUP, lambda *_: self.reopen_logs())
+
+    def reopen_logs(self) -> None:
+        """SIGHUP: reopen the log files (logrotate moved them)."""
+        if self.log_files is not None:
+            self.log_files.reopen()
+            log.info("log files reopened (SIGHUP)")
 
     def run(self) -> int:
         self._install_signals()
         cfg = self.cfg
         cal_path = config_mod.calibration_path(cfg)
         calibration = calfile.load_calibration(cal_path) if cal_path else None
-        source: SimulatorSource | LiveSource = LiveSource(cfg) if cfg.input else SimulatorSource(cfg.source)
+        source: SimulatorSource | LiveSource = LiveSource(cfg, self.clock) if cfg.input \
+            else SimulatorSource(cfg.source)
         cfg = source.adjust_config(cfg)
         proc = Processor(cfg, calibration, smoother="process")     # gtsam holds the GIL: own process
+        self._proc = proc
         if proc.gnss is not None and not cfg.source.realtime:
             proc.gnss.wait_s = 5.0        # not paced by the wall clock: keep the replay-identical schedule
-        stepper = NavStepper(proc)
-        decoder, assembler = NmeaDecoder(), NmeaGnssAssembler()
+        # live: health on the host clock; the simulator (perhaps faster than real time): on sensor time
+        clock = self.clock if source.live else (lambda: proc.snapshot.t)
+        self.states = build_health(cfg, clock)
         publisher = Publisher(cfg.output, self.stdout)
         writer = self._solution_writer()
         self._link = ZenohLink(cfg) if cfg.zenoh.enabled else None
         if self._link:
             self._link.start()
         log.info("effective configuration: %s", config_mod.effective(cfg))
-        tty = self.stderr.isatty()
-        wall0, t0 = time.monotonic(), None
-        last_status = last_health = -math.inf
-        tick = source.block_s if isinstance(source, SimulatorSource) else LIVE_STEP_S
+        loop = _Loop(self, cfg, source, proc, publisher, writer)
         source.start()
         try:
-            while not self.stop.is_set():
-                block = source.next_block()
-                events = list(block.records)
-                for t, text in block.lines:
-                    events.extend(assembler.feed(decoder.decode(text, t)))
-                sol = stepper.push(block.imu, events)
-                if writer and sol is not None:
-                    writer.write(sol)
-                s = proc.snapshot
-                if block.imu is not None and block.imu.t.size:
-                    t0 = float(block.imu.t[0]) if t0 is None else t0
-                publisher.publish(s, tuple(getattr(proc.mru, "bias_b", (math.nan,) * 3)))
-                if self._link:
-                    self._link.push(sol, s, self.health)
-                now = time.monotonic()
-                if now - last_status >= cfg.log.status_interval_s:
-                    last_status = now
-                    ok, bad = self._nmea_counts(decoder, source)
-                    line = status_line(s, ok, bad)
-                    self.stderr.write(("\r" + line + "\033[K") if tty else (line + "\n"))
-                    self.stderr.flush()
-                if now - last_health >= HEALTH_LOG_INTERVAL_S or self.stop.is_set():
-                    last_health = now
-                    self._log_health(source, publisher)
-                if self.duration_s is not None:
-                    elapsed = (now - wall0) if source.live else (s.t - t0 if t0 is not None else 0.0)
-                    if elapsed >= self.duration_s:
-                        break
-                if source.live:
-                    self.stop.wait(max(0.0, tick - (time.monotonic() - now)))
-                elif cfg.source.realtime and t0 is not None:
-                    lag = wall0 + (s.t - t0) / cfg.source.speedup - time.monotonic()
-                    if lag > 0:
-                        self.stop.wait(lag)
+            loop.run()
         finally:
             self.snapshot = proc.snapshot
             proc.close()
@@ -149,12 +208,53 @@ class Daemon:
                 self._link.close()
             if writer:
                 writer.close()
-            if tty:
+            if loop.tty:
                 self.stderr.write("\n")
             self._log_health(source, publisher)
-            log.info("stopped at t=%.2f s; counters %s; outputs %s", proc.snapshot.t, proc.snapshot.counters,
-                     [(p.describe(), p.sent, p.dropped) for p in publisher.ports])
+            log.info("stopped at t=%.2f s; counters %s; outputs %s; latency %s", proc.snapshot.t,
+                     proc.snapshot.counters, [(p.describe(), p.sent, p.dropped) for p in publisher.ports],
+                     self.latency.summary() if source.live else "n/a (simulator)")
         return 0
+
+    # ---------------------------------------------------------------- health
+    def feed_health(self, source: SimulatorSource | LiveSource, proc: Processor, block: SourceBlock,
+                    events: list) -> None:
+        """Tell the sensors' state machines what this step brought (see :mod:`seapath.health`)."""
+        states = self.states
+        assert states is not None
+        if source.live:
+            now = self.clock()
+            for name, (good, bad) in source.pipeline.activity().items():
+                g0, b0 = self._activity.get(name, (0, 0))
+                t_rx = block.t_rx_last.get(name, now)      # data count from their arrival, not the step
+                states.sensors[name].good(t_rx, good - g0)
+                states.sensors[name].bad(t_rx, bad - b0)
+                self._activity[name] = (good, bad)
+        else:
+            if block.imu is not None and block.imu.t.size:
+                states.imu.good(float(block.imu.t[-1]), int(block.imu.t.size))
+            for ev in events:
+                role = _RECORD_ROLE.get(type(ev))
+                if role in states.sensors:
+                    states.sensors[role].good(float(ev.t))
+        unhealthy = proc.gnss.counters.get("smoother_unhealthy", 0) if proc.gnss is not None else 0
+        if unhealthy > self._unhealthy_seen:            # the smoother's latest estimates reject the fixes
+            self._unhealthy_seen = unhealthy
+            for name in self._gnss_names:
+                states.sensors[name].complain(states.clock(), "the smoother's estimate disagrees with the fixes (rejected: a jump?)", 2.0)
+
+    @property
+    def _gnss_names(self) -> list[str]:
+        if self.cfg.input:
+            return [spec.name for spec in input_specs(self.cfg) if spec.role == "gnss"]
+        return ["gnss"]
+
+    def apply_health(self, s: Snapshot) -> str:
+        """Evaluate the states; put the solution's and the IMU's into the snapshot."""
+        assert self.states is not None
+        s.health = self.states.evaluate(s.status)
+        s.imu_health = self.states.imu.state
+        return s.health
 
     @staticmethod
     def _nmea_counts(decoder: NmeaDecoder, source: SimulatorSource | LiveSource) -> tuple[int, int]:
@@ -169,10 +269,16 @@ class Daemon:
         return ok, bad
 
     def _log_health(self, source: SimulatorSource | LiveSource, publisher: Publisher) -> None:
-        """Refresh :attr:`health` (inputs, recording, outputs: sent/dropped) and log it."""
+        """Refresh :attr:`health` (states, inputs, recording, outputs, latency) and log it."""
         self.health = {**source.health(), "outputs": publisher.health()}
+        if self.states is not None:
+            self.health["states"] = self.states.report()
+        if source.live:
+            self.health["latency"] = self.latency.summary()
         if self._link:
             self.health["zenoh"] = self._link.health()
+        if self._proc is not None and self._proc.gnss is not None:
+            self.health["smoother"] = self._proc.gnss.stats()
         log.info("health: %s", self.health)
 
     def _solution_writer(self) -> SolutionWriter | None:
@@ -185,3 +291,109 @@ class Daemon:
         except OSError as e:
             log.warning("cannot write the solution log %s: %s; navigating without it", path, e)
             return None
+
+
+class _Loop:
+    """The daemon's loop steps (module doc); one instance per :meth:`Daemon.run`."""
+
+    def __init__(self, d: Daemon, cfg: config_mod.Config, source: SimulatorSource | LiveSource,
+                 proc: Processor, publisher: Publisher, writer: SolutionWriter | None) -> None:
+        self.d, self.cfg, self.source, self.proc = d, cfg, source, proc
+        self.publisher, self.writer = publisher, writer
+        self.stepper = NavStepper(proc)
+        self.decoder, self.assembler = NmeaDecoder(), NmeaGnssAssembler()
+        self.tty = d.stderr.isatty()
+        self.wall0 = time.monotonic()
+        self.t0: float | None = None
+        self.last_status = self.last_health = self.last_flush = -math.inf
+        self._wall_last_imu = math.nan     # host time of the last IMU sample (stale outputs run on from it)
+        self._write_failed = False
+        self._zenoh_blocks: list[SolutionBlock] = []
+        self._last_zenoh = -math.inf
+
+    def run(self) -> None:
+        d = self.d
+        switch = sys.getswitchinterval()
+        if self.source.live:
+            sys.setswitchinterval(0.0005)  # other threads (zenoh, outputs) hand the GIL back within 0.5 ms
+        try:
+            while not d.stop.is_set():
+                if self.step():
+                    break
+        finally:
+            sys.setswitchinterval(switch)
+
+    def step(self) -> bool:
+        """One loop step; True when ``--duration`` is reached."""
+        d, source, proc = self.d, self.source, self.proc
+        if source.live:
+            source.wait(WATCHDOG_S)
+        block = source.next_block()
+        events = list(block.records)
+        for t, text in block.lines:
+            events.extend(self.assembler.feed(self.decoder.decode(text, t)))
+        d.feed_health(source, proc, block, events)
+        sol = self.stepper.push(block.imu, events)
+        s = proc.snapshot
+        have_imu = block.imu is not None and block.imu.t.size > 0
+        if have_imu:
+            self.t0 = float(block.imu.t[0]) if self.t0 is None else self.t0
+            self._wall_last_imu = time.monotonic()
+        self._publish(s, block, have_imu)
+        proc.settle()                     # the smoother's answer, after the telegrams are out
+        self._record(sol, s)
+        return self._pace(s)
+
+    def _publish(self, s: Snapshot, block: SourceBlock, have_imu: bool) -> None:
+        bias = tuple(getattr(self.proc.mru, "bias_b", (math.nan,) * 3))
+        if self.d.apply_health(s) == health_mod.INVALID and math.isfinite(self._wall_last_imu):
+            # no IMU: the outputs say so at their rates, on the wall clock from the last sample
+            stale = dataclasses.replace(s, t=s.t + (time.monotonic() - self._wall_last_imu))
+            self.publisher.publish(stale, bias)
+            return
+        if self.publisher.publish(s, bias) and self.source.live:
+            self.d.latency.wrote(self.d.clock(), block.t_rx_imu if have_imu else math.nan)
+
+    def _record(self, sol: Any, s: Snapshot) -> None:
+        d, now = self.d, time.monotonic()
+        if self.writer and sol is not None:
+            try:
+                self.writer.write(sol)
+                if now - self.last_flush >= FLUSH_INTERVAL_S:
+                    self.last_flush = now
+                    self.writer.flush()
+            except OSError as e:
+                if not self._write_failed:
+                    log.error("solution log %s: %s; navigating on without it", self.writer.path, e)
+                self._write_failed = True
+        if d._link:
+            if sol is not None:
+                self._zenoh_blocks.append(sol)
+            if now - self._last_zenoh >= ZENOH_PUSH_S or d.stop.is_set():
+                # one queue item per 20 ms, not per sample: each hand-over wakes the publisher thread
+                self._last_zenoh = now
+                blocks, self._zenoh_blocks = self._zenoh_blocks, []
+                joined = blocks[0] if len(blocks) == 1 else SolutionBlock.concat(blocks) if blocks else None
+                d._link.push(joined, s, d.health)
+        if now - self.last_status >= self.cfg.log.status_interval_s:
+            self.last_status = now
+            ok, bad = d._nmea_counts(self.decoder, self.source)
+            line = status_line(s, ok, bad)
+            d.stderr.write(("\r" + line + "\033[K") if self.tty else (line + "\n"))
+            d.stderr.flush()
+        if now - self.last_health >= HEALTH_LOG_INTERVAL_S or d.stop.is_set():
+            self.last_health = now
+            d._log_health(self.source, self.publisher)
+
+    def _pace(self, s: Snapshot) -> bool:
+        """Sleep until the wall clock catches up with the simulator; True when the duration is reached."""
+        d, now = self.d, time.monotonic()
+        if d.duration_s is not None:
+            elapsed = (now - self.wall0) if self.source.live else (s.t - self.t0 if self.t0 is not None else 0.0)
+            if elapsed >= d.duration_s:
+                return True
+        if not self.source.live and self.cfg.source.realtime and self.t0 is not None:
+            lag = self.wall0 + (s.t - self.t0) / self.cfg.source.speedup - time.monotonic()
+            if lag > 0:
+                d.stop.wait(lag)
+        return False

@@ -328,11 +328,21 @@ class Publisher:
                         for o in sections]
         self._next = [[math.nan, math.nan] for _ in sections]
         self._first = [[True, True] for _ in sections]
+        self.emitted = 0          # telegram sets sent, all ports
 
-    def publish(self, s: Any, gyro_bias_b: tuple = (math.nan,) * 3) -> None:
-        """Send every telegram that fell due up to the snapshot's time ``s.t``."""
+    MAX_CATCH_UP_S = 0.5      # behind by more (a stall), or time went back: restart the schedule
+
+    def publish(self, s: Any, gyro_bias_b: tuple = (math.nan,) * 3) -> int:
+        """Send every telegram that fell due up to the snapshot's time ``s.t``; returns how many sets.
+
+        A block of samples makes up the sets that fell due within it (one block of the
+        simulator); after a stall or a backward jump of the time base the schedule starts
+        again at ``s.t`` rather than bursting. A quarter period of tolerance keeps a port
+        at the sample rate from skipping a sample on rounding.
+        """
         if not math.isfinite(s.t):
-            return
+            return 0
+        sent = 0
         for i, (port, opt) in enumerate(zip(self.ports, self.options)):
             sec = port.section
             low = set(sec.low_rate_telegrams)
@@ -340,11 +350,16 @@ class Publisher:
             for k, (names, rate) in enumerate(((high, sec.rate_hz), (sec.low_rate_telegrams, sec.low_rate_hz))):
                 if not names:
                     continue
-                if math.isnan(self._next[i][k]):
-                    self._next[i][k] = s.t
-                while self._next[i][k] <= s.t:
+                period, nxt = 1.0 / rate, self._next[i][k]
+                if math.isnan(nxt) or not (s.t - self.MAX_CATCH_UP_S <= nxt <= s.t + self.MAX_CATCH_UP_S + period):
+                    nxt = s.t
+                while nxt <= s.t + 0.25 * period:
                     self._emit(i, k, port, names, s, opt, gyro_bias_b)
-                    self._next[i][k] += 1.0 / rate
+                    nxt += period
+                    sent += 1
+                self._next[i][k] = nxt
+        self.emitted += sent
+        return sent
 
     def _emit(self, i: int, k: int, port: OutputPort, names: tuple, s: Any, opt: PortOptions,
               bias: tuple) -> None:

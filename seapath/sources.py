@@ -28,7 +28,7 @@ from typing import Any, Callable
 from .config import Config, ConfigError, InputSection, SourceSection
 from .io.imu_frame import ImuFrameEncoder
 from .io.inputs import InputPipeline
-from .io.transports import (FileReader, InputReader, SerialReader, TcpClientReader, TcpServerReader,
+from .io.transports import (DATA, FileReader, InputReader, SerialReader, TcpClientReader, TcpServerReader,
                             UdpReader)
 from .processor import ImuArrays
 from .recording import RecordingWriter, config_record, imu_arrays, input_specs
@@ -44,6 +44,8 @@ class SourceBlock:
     imu: ImuArrays | None
     lines: list[tuple[float, str]] = field(default_factory=list)
     records: list[Any] = field(default_factory=list)
+    t_rx_imu: float = float("nan")      # host time the oldest IMU chunk of the step arrived (live inputs)
+    t_rx_last: dict[str, float] = field(default_factory=dict)   # per input name: its newest chunk's arrival
 
 
 class SimulatorSource:
@@ -135,6 +137,9 @@ class LiveSource:
         header = {"format": 1, "inputs": [s.__dict__ for s in specs], "config": config_record(cfg)}
         self.recorder = RecordingWriter(cfg.log.directory, header, cfg.recording) if record else None
         self.steps = 0
+        self.data_ready = threading.Event()
+        for r in self.readers:
+            r.wakeup = self.data_ready
 
     def adjust_config(self, cfg: Config) -> Config:
         return cfg
@@ -142,6 +147,12 @@ class LiveSource:
     def start(self) -> None:
         for r in self.readers:
             r.start()
+
+    def wait(self, timeout_s: float) -> bool:
+        """Block until some input queued data or ``timeout_s`` passed; True if data are waiting."""
+        ready = self.data_ready.wait(timeout_s)
+        self.data_ready.clear()
+        return ready
 
     def next_block(self) -> SourceBlock:
         """Everything received since the last call (never blocks)."""
@@ -151,7 +162,13 @@ class LiveSource:
             self.recorder.write_tick(now, chunks)
         out = self.pipeline.step(chunks)
         self.steps += 1
-        return SourceBlock(imu_arrays(out.imu), [], out.records)
+        imu = self.pipeline.imu_index
+        t_rx = min((c.t_rx for i, c in chunks if i == imu and c.kind == DATA), default=float("nan"))
+        last: dict[str, float] = {}
+        for i, c in chunks:
+            name = self.readers[i].name
+            last[name] = max(last.get(name, c.t_rx), c.t_rx)
+        return SourceBlock(imu_arrays(out.imu), [], out.records, t_rx, last)
 
     def health(self) -> dict[str, Any]:
         decoded = self.pipeline.health()
@@ -187,6 +204,7 @@ class SimulatorEmitter:
         self.encoder = ImuFrameEncoder()
         self.t_offset = sensor_time0_s - self.sim.scenario.t0_s
         self.frames = self.lines = self.write_errors = 0
+        self.t = float("nan")              # simulator time of the last frame written (sensor time - t_offset)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self.run, name="sim-emitter", daemon=True)
 
@@ -216,6 +234,7 @@ class SimulatorEmitter:
             for k in range(b.t.size):
                 t = float(b.t[k])
                 self._pace(wall0, t - t0)
+                self.t = t
                 frame = self.encoder.encode(t + self.t_offset, b.dtheta[k], b.dv[k], float(b.temperature[k]),
                                             b.mag[k])
                 self.frames += self._send(self.imu_write, frame)

@@ -14,6 +14,11 @@ the port says ``invalid_data = "omit"``:
 * position telegrams (GGA, RMC, GST): GGA quality > 0 and a finite position;
 * heading (HDT, THS): the heading is known (aided or initialised);
 * attitude (PSXN,23/24, PASHR, PRDID, PHTRO, TSS1, EM): levelled, finite roll;
+* nothing is valid while the solution health is INVALID (the IMU stopped:
+  :mod:`seapath.health`); the daemon keeps sending the invalid forms on the wall clock;
+* quality fields follow :func:`~seapath.processor.psxn20_quality`: ``$PSXN,20``
+  flags, the TSS1 status letter (``F`` only with roll/pitch flag 0, else ``f``), the
+  EM3000 status byte (0x90/0x91/0xA0); GGA quality 6 while coasting without GNSS;
 * ``$PSXN,20`` is always valid (it *is* the quality report); ``$PSXN,21,1``
   is sent once, on the port's first emission (system restart);
   ``$PSXN,22`` only while the attitude is ALIGNING (gyro calibration running).
@@ -66,16 +71,20 @@ Composer = Callable[[Snapshot, PortOptions, TelegramContext], "tuple[str | bytes
 
 # ---------------------------------------------------------------- validity helpers
 
+def _alive(s: Snapshot) -> bool:
+    return s.health != "INVALID"        # the IMU stopped: nothing in the snapshot is current
+
+
 def _valid_pos(s: Snapshot) -> bool:
-    return s.quality != 0 and math.isfinite(s.lat) and math.isfinite(s.lon)
+    return _alive(s) and s.quality != 0 and math.isfinite(s.lat) and math.isfinite(s.lon)
 
 
 def _heading_valid(s: Snapshot) -> bool:
-    return s.heading_known and math.isfinite(s.heading)
+    return _alive(s) and s.heading_known and math.isfinite(s.heading)
 
 
 def _attitude_valid(s: Snapshot) -> bool:
-    return s.status != "LEVELLING" and math.isfinite(s.roll) and math.isfinite(s.pitch)
+    return _alive(s) and s.status != "LEVELLING" and math.isfinite(s.roll) and math.isfinite(s.pitch)
 
 
 def _sog_cog(s: Snapshot) -> tuple[float, float]:
@@ -112,6 +121,7 @@ def _roll_out(s: Snapshot, o: PortOptions) -> float:
 # ---------------------------------------------------------------- standard NMEA
 
 def _gga(s: Snapshot, o: PortOptions, c: TelegramContext) -> tuple[str, bool]:
+    """Quality as the position tracker has it: 6 (estimated) while coasting without GNSS."""
     if not _valid_pos(s):
         return nmea.encode_gga(s.utc, NAN, NAN, NAN, NAN, 0, 0, NAN, talker=o.talker), False
     n = s.geoid_sep_m
@@ -222,7 +232,7 @@ def _phlin(s: Snapshot, o: PortOptions, c: TelegramContext) -> tuple[str, bool]:
 
 def _tss1(s: Snapshot, o: PortOptions, c: TelegramContext) -> tuple[str, bool]:
     ok = _attitude_valid(s) and math.isfinite(s.heave)
-    status = "F" if ok and s.status == "NOMINAL" else "f"
+    status = "F" if ok and psxn20_quality(s)[3] == 0 else "f"
     msg = tss1.Tss1(0.0, 0.0, s.heave, status, _roll_out(s, o) if ok else NAN, s.pitch if ok else NAN)
     return tss1.encode(msg), ok
 

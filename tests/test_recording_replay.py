@@ -72,8 +72,10 @@ def test_replay_of_the_recording_is_bit_identical(live, tmp_path: Path) -> None:
     assert live_solution.read_bytes() == replayed.read_bytes()
     a, b = dataclasses.asdict(daemon.snapshot), dataclasses.asdict(report.snapshot)
     assert a.keys() == b.keys()
-    for key in a:                                      # every float of the last epoch, to the last bit
+    for key in a.keys() - {"health", "imu_health"}:    # every float of the last epoch, to the last bit
         assert repr(a[key]) == repr(b[key]), key       # (repr of a float is exact; nan == nan here)
+    assert daemon.snapshot.health == "INVALID"         # the health states run on the host clock: the
+    assert daemon.states.imu.state == "INVALID"        # emitter stopped before the daemon
     assert report.health["imu"]["frames"] == daemon.health["inputs"]["imu"]["frames"]
 
 

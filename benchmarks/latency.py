@@ -1,0 +1,141 @@
+"""Service latency: IMU sample arrival to telegram written, with the smoother and zenoh active.
+
+``python -m benchmarks.latency [--duration 240]``
+
+The daemon runs in this process as on a vessel: a raw-IMU-frame input and a
+GNSS NMEA input on UDP (loopback), fed at real time (200 Hz IMU, 5 Hz GNSS) by
+the simulator in another process; the GNSS smoother in its own process; zenoh
+publishing (peer on 127.0.0.1, scouting off) with a ``seapath console``
+subscribed from a third process; an output port at 200 Hz ($PSXN,23 and
+$PSXN,20, with GGA/HDT/ZDA at 1 Hz) on UDP to loopback. The daemon measures,
+per loop step, the host time from the arrival of the step's oldest IMU chunk
+(the reader thread's receive stamp) to the return of the port writes, and the
+gaps between telegram writes (:class:`seapath.daemon.LatencyStats`).
+
+Prints a table and writes ``benchmarks/results/latency.json``. Targets (issue 9):
+p99 <= 1 ms, no output gap longer than 20 ms.
+"""
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+RESULTS = Path(__file__).parent / "results"
+
+EMITTER = """
+import socket, sys
+from seapath.sources import SimulatorEmitter
+imu_port, nmea_port, duration = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+def imu(b): s.sendto(b, ("127.0.0.1", imu_port))
+def nmea(b): s.sendto(b, ("127.0.0.1", nmea_port))
+SimulatorEmitter(imu, nmea, scenario=sys.argv[4], speedup=1.0).run(duration_s=duration)
+"""
+
+
+def free_port(kind: int) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def service_config(tmp: Path, imu_port: int, nmea_port: int, out_port: int, zenoh_port: int, scenario: str):
+    from seapath import config
+    from seapath.sim.scenarios import get_scenario
+    scn = get_scenario(scenario)
+    return config.from_dict({
+        "input": [
+            {"name": "imu", "kind": "udp", "role": "imu", "address": "127.0.0.1", "port": imu_port},
+            {"name": "gnss", "kind": "udp", "role": "gnss", "address": "127.0.0.1", "port": nmea_port},
+        ],
+        "output": [{"kind": "udp", "address": "127.0.0.1", "port": out_port, "rate_hz": 200.0,
+                    "telegrams": ["PSXN23", "PSXN20", "GGA", "HDT", "ZDA"],
+                    "low_rate_telegrams": ["GGA", "HDT", "ZDA"], "low_rate_hz": 1.0}],
+        "vessel": {"lever_arm_imu_to_antenna_m": list(scn.lever_imu_to_antenna_b),
+                   "lever_arm_imu_to_cg_m": [-x for x in scn.lever_cg_to_imu_b],
+                   "initial_latitude_deg": scn.start_lat_deg},
+        "zenoh": {"enabled": True, "listen_port": zenoh_port},
+        "log": {"directory": str(tmp / "logs"), "status_interval_s": 3600.0},
+    })
+
+
+def run(duration_s: float, scenario: str = "transit") -> dict:
+    import tempfile
+    from seapath.daemon import Daemon
+    tmp = Path(tempfile.mkdtemp(prefix="seapath-latency-"))
+    imu_port, nmea_port, out_port = (free_port(socket.SOCK_DGRAM) for _ in range(3))
+    zenoh_port = free_port(socket.SOCK_STREAM)
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind(("127.0.0.1", out_port))
+    received = [0]
+
+    def drain() -> None:
+        sink.settimeout(0.5)
+        while True:
+            try:
+                received[0] += len(sink.recv(65536)) > 0
+            except socket.timeout:
+                continue
+            except OSError:
+                return
+    threading.Thread(target=drain, daemon=True).start()
+    cfg = service_config(tmp, imu_port, nmea_port, out_port, zenoh_port, scenario)
+    daemon = Daemon(cfg, duration_s=duration_s + 2.0, stdout=io.StringIO(), stderr=io.StringIO())
+    thread = threading.Thread(target=daemon.run, name="daemon")
+    thread.start()
+    time.sleep(1.0)
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    emitter = subprocess.Popen([sys.executable, "-c", EMITTER, str(imu_port), str(nmea_port), str(duration_s),
+                                scenario], env=env)
+    console = subprocess.Popen([sys.executable, "-m", "seapath", "console", "--connect",
+                                f"tcp/127.0.0.1:{zenoh_port}"], stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL, env=env)
+    try:
+        emitter.wait(timeout=duration_s + 120)
+        thread.join(timeout=60)
+    finally:
+        console.terminate()
+        console.wait(timeout=10)
+        sink.close()
+    summary = daemon.latency.summary()
+    smoother = daemon.health.get("states", {})
+    zen = daemon.health.get("zenoh", {})
+    return {"scenario": scenario, "duration_s": duration_s, **summary, "udp_datagrams_received": received[0],
+            "final_health": {k: v.get("state") for k, v in smoother.items()},
+            "zenoh_published": {k: v for k, v in zen.items() if isinstance(v, (int, float))},
+            "smoother_active": bool(daemon.snapshot is not None and daemon.snapshot.counters.get("external_updates")),
+            "external_updates": (daemon.snapshot.counters.get("external_updates", 0) if daemon.snapshot else 0)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--duration", type=float, default=240.0, help="seconds of real time")
+    p.add_argument("--scenario", default="transit")
+    p.add_argument("--out", default=str(RESULTS / "latency.json"))
+    args = p.parse_args(argv)
+    res = run(args.duration, args.scenario)
+    rows = [("latency p50 [ms]", res["latency_ms_p50"], "-"), ("latency p99 [ms]", res["latency_ms_p99"], "<= 1"),
+            ("latency max [ms]", res["latency_ms_max"], "-"), ("steps over 1 ms", res["latency_over_1ms"], "-"),
+            ("output gap p50 [ms]", res["gap_ms_p50"], "5"), ("output gap max [ms]", res["gap_ms_max"], "<= 20"),
+            ("gaps over 20 ms", res["gaps_over_20ms"], "0")]
+    print(f"service latency, {res['scenario']}, {res['duration_s']:.0f} s, {res['samples']} steps, smoother "
+          f"feedback {res['external_updates']}, zenoh {res['zenoh_published']}")
+    print(f"{'quantity':24s} {'measured':>10s} {'target':>8s}")
+    for name, v, target in rows:
+        print(f"{name:24s} {v:10.3f} {target:>8s}" if isinstance(v, float) else f"{name:24s} {v:10d} {target:>8s}")
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(res, indent=2, default=str) + "\n")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
