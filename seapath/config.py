@@ -280,7 +280,7 @@ def _convert(section: str, key: str, value: Any, f: dataclasses.Field, typ: Any)
     if typ is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{where}: expected a number, found {value!r}")
-        return _range(where, float(value), meta)
+        return _range(where, float(value), meta, allow_nan=isinstance(f.default, float) and math.isnan(f.default))
     if typ is str:
         if not isinstance(value, str):
             raise ConfigError(f"{where}: expected a string, found {value!r}")
@@ -292,9 +292,9 @@ def _convert(section: str, key: str, value: Any, f: dataclasses.Field, typ: Any)
     raise ConfigError(f"{where}: unsupported type")  # pragma: no cover
 
 
-def _range(where: str, value: float, meta: dict) -> float:
-    if isinstance(value, float) and math.isnan(value):
-        return value                      # nan means "not set" for the keys that allow it
+def _range(where: str, value: float, meta: dict, allow_nan: bool = False) -> float:
+    if isinstance(value, float) and math.isnan(value) and allow_nan:
+        return value                      # nan means "not set" for the keys whose default is nan
     if not math.isfinite(value):
         raise ConfigError(f"{where}: expected a finite number, found {value!r}")
     lo, hi = meta.get("lo"), meta.get("hi")

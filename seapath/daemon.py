@@ -53,7 +53,7 @@ from .io.nmea_in import NmeaDecoder, NmeaGnssAssembler
 from .outputs import Publisher, check_section
 from .processor import Processor, Snapshot, SolutionBlock
 from .recording import NavStepper, input_specs
-from .solution import SolutionWriter
+from .solution import DelayedWriter, SolutionWriter, delayed_path
 from .sources import LiveSource, SimulatorSource, SourceBlock
 from .zenoh_link import ZenohLink
 
@@ -138,6 +138,26 @@ def build_health(cfg: config_mod.Config, clock: health_mod.Clock) -> SolutionHea
 _RECORD_ROLE = {GnssFix: "gnss", Heading: "heading", SpeedLog: "speedlog"}
 
 
+def check_runtime(cfg: config_mod.Config) -> None:
+    """What the schema cannot check alone (raises ConfigError naming the section and key):
+    telegram names and port options, the inputs' roles and transports, the health rules."""
+    for o in cfg.output:
+        check_section(o)
+    if cfg.input:
+        from .io.inputs import InputPipeline
+        from .sources import make_reader
+        specs = input_specs(cfg)
+        if len({s.name for s in specs}) != len(specs):
+            raise config_mod.ConfigError(f"[[input]] name: expected distinct names, found {[s.name for s in specs]}")
+        try:
+            InputPipeline(specs)
+        except ValueError as e:
+            raise config_mod.ConfigError(f"[[input]] role: {e}") from None
+        for sec, spec in zip(cfg.input, specs):
+            make_reader(sec, spec.name)
+    build_health(cfg, time.monotonic)
+
+
 class Daemon:
     def __init__(self, cfg: config_mod.Config, duration_s: float | None = None,
                  stdout: TextIO | None = None, stderr: TextIO | None = None,
@@ -148,13 +168,13 @@ class Daemon:
         self.stderr = stderr or sys.stderr
         self.stop = stop or threading.Event()
         self.clock = clock
-        for o in cfg.output:
-            check_section(o)
+        check_runtime(cfg)
         self.health: dict = {}
         self.snapshot: Snapshot | None = None       # the last solution epoch, after run()
         self.latency = LatencyStats()
         self.states: SolutionHealth | None = None   # the health state machines, after start
         self.log_files: Any = None                  # seapath.logsetup.LogFiles: reopened on SIGHUP
+        self.reopen = threading.Event()             # set by SIGHUP; the loop reopens the log files
         self._link: ZenohLink | None = None         # [zenoh]: publications, queryables, liveliness
         self._activity: dict[str, tuple[int, int]] = {}
         self._proc: Processor | None = None
@@ -166,10 +186,11 @@ class Daemon:
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: self.stop.set())
         if hasattr(signal, "SIGHUP"):
-            signal.signal(signal.SIGHUP, lambda *_: self.reopen_logs())
+            signal.signal(signal.SIGHUP, lambda *_: self.reopen.set())
 
     def reopen_logs(self) -> None:
-        """SIGHUP: reopen the log files (logrotate moved them)."""
+        """After SIGHUP (the handler only sets :attr:`reopen`): reopen the log files logrotate moved."""
+        self.reopen.clear()
         if self.log_files is not None:
             self.log_files.reopen()
             log.info("log files reopened (SIGHUP)")
@@ -180,7 +201,7 @@ class Daemon:
         cal_path = config_mod.calibration_path(cfg)
         calibration = calfile.load_calibration(cal_path) if cal_path else None
         source: SimulatorSource | LiveSource = LiveSource(cfg, self.clock) if cfg.input \
-            else SimulatorSource(cfg.source)
+            else SimulatorSource(cfg.source, block_s=0.05 if cfg.source.realtime else 0.5)
         cfg = source.adjust_config(cfg)
         proc = Processor(cfg, calibration, smoother="process")     # gtsam holds the GIL: own process
         self._proc = proc
@@ -206,8 +227,12 @@ class Daemon:
             publisher.close()
             if self._link:
                 self._link.close()
-            if writer:
-                writer.close()
+            for w in (writer, loop.delayed_writer):
+                if w is not None:
+                    try:
+                        w.close()
+                    except OSError as e:          # a full disk: its last rows are lost, the stop is clean
+                        log.error("closing %s: %s", w.path, e)
             if loop.tty:
                 self.stderr.write("\n")
             self._log_health(source, publisher)
@@ -308,6 +333,7 @@ class _Loop:
         self.last_status = self.last_health = self.last_flush = -math.inf
         self._wall_last_imu = math.nan     # host time of the last IMU sample (stale outputs run on from it)
         self._write_failed = False
+        self.delayed_writer: DelayedWriter | None = None   # the smoother's lagged estimates, beside the solution
         self._zenoh_blocks: list[SolutionBlock] = []
         self._last_zenoh = -math.inf
 
@@ -356,12 +382,20 @@ class _Loop:
 
     def _record(self, sol: Any, s: Snapshot) -> None:
         d, now = self.d, time.monotonic()
-        if self.writer and sol is not None:
+        delayed = self.proc.gnss.take_delayed() if self.proc.gnss is not None else []
+        if self.writer and (sol is not None or delayed):
             try:
-                self.writer.write(sol)
+                if sol is not None:
+                    self.writer.write(sol)
+                if delayed:
+                    if self.delayed_writer is None:
+                        self.delayed_writer = DelayedWriter(delayed_path(self.writer.path))
+                    self.delayed_writer.write(delayed)
                 if now - self.last_flush >= FLUSH_INTERVAL_S:
                     self.last_flush = now
                     self.writer.flush()
+                    if self.delayed_writer is not None:
+                        self.delayed_writer.flush()
             except OSError as e:
                 if not self._write_failed:
                     log.error("solution log %s: %s; navigating on without it", self.writer.path, e)
@@ -381,6 +415,8 @@ class _Loop:
             line = status_line(s, ok, bad)
             d.stderr.write(("\r" + line + "\033[K") if self.tty else (line + "\n"))
             d.stderr.flush()
+        if d.reopen.is_set():
+            d.reopen_logs()
         if now - self.last_health >= HEALTH_LOG_INTERVAL_S or d.stop.is_set():
             self.last_health = now
             d._log_health(self.source, self.publisher)

@@ -181,7 +181,14 @@ class RecordingWriter:
         head = dict(self.header, part=self._index, wall_time_utc=time.time(), monotonic_s=time.monotonic())
         blob = MAGIC + json.dumps(head, allow_nan=True).encode() + b"\n"
         self._file = self.opener(path)
-        self._file.write(blob)
+        try:
+            self._file.write(blob)
+            self._file.flush()
+        except OSError:
+            self._close_file()                   # no header on disk (full): no part; the next flush retries
+            self._index -= 1
+            path.unlink(missing_ok=True)
+            raise
         self._file_bytes = len(blob)
         self.stats.files += 1
         self._enforce_total(path)
@@ -248,13 +255,27 @@ def open_recording(directory: str | Path) -> Recording:
     parts = sorted(d.glob("part-*.sprec"))
     if not parts:
         raise InputFormatError("expected recording parts part-*.sprec in this directory, found none", str(d))
-    headers = []
+    headers, kept, skipped = [], [], []
     for p in parts:
         with open(p, "rb") as f:
-            if f.read(len(MAGIC)) != MAGIC:
-                raise InputFormatError(f"expected a file starting with {MAGIC!r}", str(p), 1)
-            headers.append(json.loads(f.readline()))
-    rec = Recording(d, headers[0], parts)
+            magic = f.read(len(MAGIC))
+            line = f.readline()
+        if magic != MAGIC:
+            if len(magic) < len(MAGIC) and MAGIC.startswith(magic):    # empty or cut in its first line:
+                skipped.append(p.name)                                  # a part opened on a full disk
+                continue
+            raise InputFormatError(f"expected a file starting with {MAGIC!r}", str(p), 1)
+        try:
+            headers.append(json.loads(line))
+        except ValueError:
+            skipped.append(p.name)
+            continue
+        kept.append(p)
+    if not kept:
+        raise InputFormatError(f"expected a recording part with a header, found only empty parts {skipped}", str(d))
+    rec = Recording(d, headers[0], kept)
+    if skipped:
+        rec.warnings.append(f"skipped parts without a complete header (full disk or crash): {', '.join(skipped)}")
     if headers[0].get("part") != 1:
         rec.warnings.append(f"{parts[0].name} is part {headers[0].get('part')}: earlier parts were deleted; "
                             "the solution will differ from the live run until it has converged")

@@ -151,22 +151,45 @@ def delayed_path(solution_path: str | Path) -> Path:
     return p.with_name(p.stem + "-delayed" + p.suffix)
 
 
-def write_delayed(path: str | Path, estimates: list) -> int:
+class DelayedWriter:
     """The smoother's lagged estimates (smoothed over the whole lag), one row per GNSS epoch.
 
     Same units as the solution file (degrees, metres); biases in mg and deg/h. The
     epoch ``t`` is in the past by about the lag when the row is produced.
     """
-    from .fusion.rotation import dcm_to_euler
-    deg = 180.0 / math.pi
-    with open(path, "w", encoding="ascii", newline="\n") as f:
-        f.write(",".join(DELAYED_COLUMNS) + "\n")
+
+    FORMATS = ["%.5f", "%.9f", "%.9f", "%.3f"] + ["%.4f"] * 3 + ["%.5f"] * 6 + ["%.3f"] + ["%.4f"] * 6
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self._f: TextIO = open(self.path, "w", encoding="ascii", newline="\n")
+        self._f.write(",".join(DELAYED_COLUMNS) + "\n")
+        self.rows = 0
+
+    def write(self, estimates: list) -> None:
+        from .fusion.rotation import dcm_to_euler
+        deg = 180.0 / math.pi
         for e in estimates:
             r, p, h = (float(x) * deg for x in dcm_to_euler(e.C_nb))
             sa = [math.sqrt(e.cov_att_n[i, i]) * deg for i in range(3)] if e.cov_att_n is not None else [math.nan] * 3
             sh = math.sqrt(e.cov_pos_n[0, 0] + e.cov_pos_n[1, 1]) if e.cov_pos_n is not None else math.nan
             row = [e.t, e.lat * deg, e.lon * deg, e.h, *e.vel_n, r, p, h, *sa, sh,
                    *(np.asarray(e.accel_bias_b) / 9.80665e-3), *(np.asarray(e.gyro_bias_b) * deg * 3600.0)]
-            fmts = ["%.5f", "%.9f", "%.9f", "%.3f"] + ["%.4f"] * 3 + ["%.5f"] * 6 + ["%.3f"] + ["%.4f"] * 6
-            f.write(",".join("" if not math.isfinite(x) else fm % x for fm, x in zip(fmts, row)) + "\n")
-    return len(estimates)
+            self._f.write(",".join("" if not math.isfinite(x) else fm % x for fm, x in zip(self.FORMATS, row)) + "\n")
+        self.rows += len(estimates)
+
+    def flush(self) -> None:
+        self._f.flush()
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def write_delayed(path: str | Path, estimates: list) -> int:
+    """All of ``estimates`` as a delayed solution file (:class:`DelayedWriter`); returns the row count."""
+    w = DelayedWriter(path)
+    try:
+        w.write(estimates)
+    finally:
+        w.close()
+    return w.rows

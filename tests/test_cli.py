@@ -119,7 +119,7 @@ def test_run_writes_valid_telegrams_at_20_hz(tmp_path):
     last23 = [x for x in lines if x.startswith("$PSXN,23")][-1].split("*")[0].split(",")
     assert all(f != "" for f in last23[2:6])
     assert "roll" in r.stderr and "NOMINAL" in r.stderr or "ALIGNING" in r.stderr
-    assert list((tmp_path / "logs").glob("solution-*.csv"))
+    assert list((tmp_path / "logs").glob("solution-*Z.csv"))
 
 
 def test_run_stops_cleanly_on_sigint(tmp_path):

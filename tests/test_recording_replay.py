@@ -64,7 +64,7 @@ def live(tmp_path_factory):
 def test_replay_of_the_recording_is_bit_identical(live, tmp_path: Path) -> None:
     tmp, daemon, emitter = live
     logs = tmp / "logs"
-    live_solution = next(logs.glob("solution-*.csv"))
+    live_solution = next(logs.glob("solution-*Z.csv"))
     recording = next(logs.glob("recording-*"))
     assert open_recording(recording).header["config"]["input"][0]["baud"] == 115200
     replayed = tmp_path / "replayed.csv"
@@ -90,7 +90,7 @@ def test_live_health_counts_every_frame_and_sentence(live) -> None:
     assert gnss["sentences"]["accepted"] == emitter.lines - gnss["sentences"].get("ignored", 0)
     assert h["recording"]["bytes_written"] > 45 * emitter.frames and not h["recording"]["disk_full"]
     assert h["outputs"][f"file {tmp / 'out.nmea'}"]["dropped"] == 0
-    rows = (next((tmp / "logs").glob("solution-*.csv"))).read_text().splitlines()
+    rows = (next((tmp / "logs").glob("solution-*Z.csv"))).read_text().splitlines()
     assert len(rows) - 1 == emitter.frames                          # one solution row per IMU frame
     status = rows[0].split(",").index("status")
     assert rows[-1].split(",")[status] in ("ALIGNING", "NOMINAL")
@@ -105,7 +105,7 @@ def test_cli_replay_recording(live, tmp_path: Path) -> None:
     r = subprocess.run([sys.executable, "-m", "seapath", "replay", "--recording", str(recording),
                         "--solution", str(out)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
-    assert "IMU samples" in r.stderr and out.read_bytes() == next((tmp / "logs").glob("solution-*.csv")).read_bytes()
+    assert "IMU samples" in r.stderr and out.read_bytes() == next((tmp / "logs").glob("solution-*Z.csv")).read_bytes()
     r = subprocess.run([sys.executable, "-m", "seapath", "replay", "--recording", str(recording), "--imu", "x",
                         "--solution", str(out)], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "expected no --imu" in r.stderr
