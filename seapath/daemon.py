@@ -48,7 +48,6 @@ import numpy as np
 
 from . import calfile, config as config_mod, health as health_mod
 from .health import SensorHealth, SensorRule, SolutionHealth
-from .fusion.types import GnssFix, Heading, SpeedLog
 from .io.nmea_in import NmeaDecoder, NmeaGnssAssembler
 from .outputs import Publisher, check_section
 from .processor import Processor, Snapshot, SolutionBlock
@@ -117,25 +116,14 @@ class LatencyStats:
 
 def build_health(cfg: config_mod.Config, clock: health_mod.Clock) -> SolutionHealth:
     """The sensors' state machines: one per ``[[input]]`` (by name), or the simulator's four."""
-    h = cfg.health
-    try:
-        rules = {"imu": health_mod.imu_rule(h.imu_invalid_after_s),
-                 "gnss": SensorRule(h.gnss_degraded_after_s, h.gnss_invalid_after_s),
-                 "heading": SensorRule(h.heading_degraded_after_s, h.heading_invalid_after_s),
-                 "speedlog": SensorRule(h.speedlog_degraded_after_s, h.speedlog_invalid_after_s),
-                 "magnetometer": SensorRule(1.0, 10.0)}
-    except ValueError as e:
-        raise config_mod.ConfigError(f"[health]: {e} (each *_degraded_after_s at most its *_invalid_after_s)") \
-            from None
-    if cfg.input:
-        roles = [(spec.name, spec.role) for spec in input_specs(cfg)]
-    else:
-        roles = [(r, r) for r in ("imu", "gnss", "heading", "speedlog")]
-    imu = next(SensorHealth(n, rules[r]) for n, r in roles if r == "imu")
-    return SolutionHealth(clock, imu, [SensorHealth(n, rules[r]) for n, r in roles if r != "imu"])
+    if not cfg.input:
+        return health_mod.sensor_time_health(("gnss", "heading", "speedlog"), clock, health_mod.rules(cfg.health))
+    return health_mod.for_inputs(cfg.health, [(spec.name, spec.role) for spec in input_specs(cfg)], clock)
 
 
-_RECORD_ROLE = {GnssFix: "gnss", Heading: "heading", SpeedLog: "speedlog"}
+def gnss_inputs(cfg: config_mod.Config) -> list[str]:
+    """Names of the inputs with role gnss."""
+    return [spec.name for spec in input_specs(cfg) if spec.role == "gnss"]
 
 
 def check_runtime(cfg: config_mod.Config) -> None:
@@ -178,7 +166,7 @@ class Daemon:
         self._link: ZenohLink | None = None         # [zenoh]: publications, queryables, liveliness
         self._activity: dict[str, tuple[int, int]] = {}
         self._proc: Processor | None = None
-        self._unhealthy_seen = 0
+        self._feed: health_mod.PipelineFeed | None = None
 
     def _install_signals(self) -> None:
         if threading.current_thread() is not threading.main_thread():
@@ -207,8 +195,9 @@ class Daemon:
         self._proc = proc
         if proc.gnss is not None and not cfg.source.realtime:
             proc.gnss.wait_s = 5.0        # not paced by the wall clock: keep the replay-identical schedule
-        # live: health on the host clock; the simulator (perhaps faster than real time): on sensor time
-        clock = self.clock if source.live else (lambda: proc.snapshot.t)
+        # live: health on the host clock at each step's drain (recorded: a replay gets the same states);
+        # the simulator (perhaps faster than real time): on sensor time
+        clock = (lambda: source.t_step) if isinstance(source, LiveSource) else (lambda: proc.snapshot.t)
         self.states = build_health(cfg, clock)
         publisher = Publisher(cfg.output, self.stdout)
         writer = self._solution_writer()
@@ -245,34 +234,14 @@ class Daemon:
     def feed_health(self, source: SimulatorSource | LiveSource, proc: Processor, block: SourceBlock,
                     events: list) -> None:
         """Tell the sensors' state machines what this step brought (see :mod:`seapath.health`)."""
-        states = self.states
-        assert states is not None
-        if source.live:
-            now = self.clock()
-            for name, (good, bad) in source.pipeline.activity().items():
-                g0, b0 = self._activity.get(name, (0, 0))
-                t_rx = block.t_rx_last.get(name, now)      # data count from their arrival, not the step
-                states.sensors[name].good(t_rx, good - g0)
-                states.sensors[name].bad(t_rx, bad - b0)
-                self._activity[name] = (good, bad)
+        assert self.states is not None
+        if isinstance(source, LiveSource):
+            if self._feed is None:
+                self._feed = health_mod.PipelineFeed(self.states, gnss_inputs(self.cfg))
+            unhealthy = proc.gnss.counters.get("smoother_unhealthy", 0) if proc.gnss is not None else 0
+            self._feed.step(source.t_step, source.pipeline.activity(), block.t_rx_last, unhealthy)
         else:
-            if block.imu is not None and block.imu.t.size:
-                states.imu.good(float(block.imu.t[-1]), int(block.imu.t.size))
-            for ev in events:
-                role = _RECORD_ROLE.get(type(ev))
-                if role in states.sensors:
-                    states.sensors[role].good(float(ev.t))
-        unhealthy = proc.gnss.counters.get("smoother_unhealthy", 0) if proc.gnss is not None else 0
-        if unhealthy > self._unhealthy_seen:            # the smoother's latest estimates reject the fixes
-            self._unhealthy_seen = unhealthy
-            for name in self._gnss_names:
-                states.sensors[name].complain(states.clock(), "the smoother's estimate disagrees with the fixes (rejected: a jump?)", 2.0)
-
-    @property
-    def _gnss_names(self) -> list[str]:
-        if self.cfg.input:
-            return [spec.name for spec in input_specs(self.cfg) if spec.role == "gnss"]
-        return ["gnss"]
+            health_mod.feed_records(self.states, block.imu.t if block.imu is not None else None, events)
 
     def apply_health(self, s: Snapshot) -> str:
         """Evaluate the states; put the solution's and the IMU's into the snapshot."""
@@ -367,6 +336,8 @@ class _Loop:
             self._wall_last_imu = time.monotonic()
         self._publish(s, block, have_imu)
         proc.settle()                     # the smoother's answer, after the telegrams are out
+        if sol is not None:
+            sol.health = [s.health] * sol.t.size
         self._record(sol, s)
         return self._pace(s)
 

@@ -35,7 +35,9 @@ import logging
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import Callable, Iterable
+from typing import Any, Callable, Iterable
+
+from .fusion.types import GnssFix, Heading, SpeedLog
 
 log = logging.getLogger(__name__)
 
@@ -166,3 +168,84 @@ class SolutionHealth:
                    "bad": s.n_bad} for name, s in self.sensors.items()}
         out["solution"] = {"state": self.state, "reason": self.reason, "transitions": self.transitions}
         return out
+
+
+RECORD_ROLE = {GnssFix: "gnss", Heading: "heading", SpeedLog: "speedlog"}
+
+
+def sensor_time_health(aiding: Iterable[str], clock: Clock, rules: dict[str, SensorRule]) -> SolutionHealth:
+    """States for data without receive times (simulator, replay files): named by role, on sensor time."""
+    return SolutionHealth(clock, SensorHealth("imu", rules["imu"]),
+                          [SensorHealth(role, rules[role]) for role in aiding if role in rules])
+
+
+def feed_records(states: SolutionHealth, imu_t: Any, records: Iterable[Any]) -> None:
+    """Good messages by sensor time: the IMU epochs ``imu_t`` (array) and typed records."""
+    if imu_t is not None and len(imu_t):
+        states.imu.good(float(imu_t[-1]), len(imu_t))
+    for rec in records:
+        role = RECORD_ROLE.get(type(rec))
+        if role in states.sensors:
+            states.sensors[role].good(float(rec.t))
+
+
+def rules(section: Any) -> dict[str, SensorRule]:
+    """The limits of a ``[health]`` section per role (ConfigError naming the section if inconsistent)."""
+    from .config import ConfigError
+    h = section
+    try:
+        return {"imu": imu_rule(h.imu_invalid_after_s),
+                "gnss": SensorRule(h.gnss_degraded_after_s, h.gnss_invalid_after_s),
+                "heading": SensorRule(h.heading_degraded_after_s, h.heading_invalid_after_s),
+                "speedlog": SensorRule(h.speedlog_degraded_after_s, h.speedlog_invalid_after_s),
+                "magnetometer": SensorRule(1.0, 10.0)}
+    except ValueError as e:
+        raise ConfigError(f"[health]: {e} (each *_degraded_after_s at most its *_invalid_after_s)") from None
+
+
+def for_inputs(section: Any, roles: Iterable[tuple[str, str]], clock: Clock) -> SolutionHealth:
+    """States of configured inputs ``(name, role)`` (exactly one role imu) with ``[health]`` limits."""
+    limits = rules(section)
+    roles = list(roles)
+    imu = next(SensorHealth(n, limits[r]) for n, r in roles if r == "imu")
+    return SolutionHealth(clock, imu, [SensorHealth(n, limits[r]) for n, r in roles if r != "imu"])
+
+
+def last_arrivals(chunks: Iterable[tuple[int, Any]], names: list[str]) -> dict[str, float]:
+    """Per input name, the receive time of its newest chunk among ``(input index, chunk)``."""
+    last: dict[str, float] = {}
+    for i, c in chunks:
+        last[names[i]] = max(last.get(names[i], c.t_rx), c.t_rx)
+    return last
+
+
+class PipelineFeed:
+    """Tells the states what each step of an input pipeline brought (live, and replay of a recording).
+
+    Good and rejected messages are the increments of ``InputPipeline.activity()``,
+    dated by the newest arrival of their input; ``smoother_unhealthy`` (a count that
+    grows while the smoother's estimates disagree with the fixes) makes the GNSS
+    inputs DEGRADED for ``COMPLAINT_HOLD_S``.
+    """
+
+    COMPLAINT_HOLD_S = 2.0
+
+    def __init__(self, states: SolutionHealth, gnss_names: Iterable[str]) -> None:
+        self.states = states
+        self.gnss_names = list(gnss_names)
+        self._seen: dict[str, tuple[int, int]] = {}
+        self._unhealthy = 0
+
+    def step(self, now: float, activity: dict[str, tuple[int, int]], arrivals: dict[str, float],
+             smoother_unhealthy: int = 0) -> None:
+        for name, (good, bad) in activity.items():
+            g0, b0 = self._seen.get(name, (0, 0))
+            t_rx = arrivals.get(name, now)
+            self.states.sensors[name].good(t_rx, good - g0)
+            self.states.sensors[name].bad(t_rx, bad - b0)
+            self._seen[name] = (good, bad)
+        if smoother_unhealthy > self._unhealthy:
+            self._unhealthy = smoother_unhealthy
+            for name in self.gnss_names:
+                self.states.sensors[name].complain(now, "the smoother's estimate disagrees with the fixes "
+                                                        "(rejected: a jump?)", self.COMPLAINT_HOLD_S)

@@ -67,13 +67,15 @@ class SolutionBlock:
     quality: Array            # GGA quality
     status: list[str]
     motion: MotionBlock | None = None   # surge/sway, delayed heave, CG and monitoring points
+    health: list[str] | None = None     # the solution's health state per epoch (set by the daemon, replay)
 
     @staticmethod
     def concat(blocks: list["SolutionBlock"]) -> "SolutionBlock":
-        names = [f for f in SolutionBlock.__dataclass_fields__ if f not in ("status", "motion")]
+        names = [f for f in SolutionBlock.__dataclass_fields__ if f not in ("status", "motion", "health")]
         parts = {n: np.concatenate([getattr(b, n) for b in blocks]) for n in names}
         motion = [b.motion for b in blocks if b.motion is not None]
-        return SolutionBlock(status=[s for b in blocks for s in b.status], **parts,
+        health = None if any(b.health is None for b in blocks) else [h for b in blocks for h in b.health]
+        return SolutionBlock(status=[s for b in blocks for s in b.status], **parts, health=health,
                              motion=MotionBlock.concat(motion) if len(motion) == len(blocks) else None)
 
 

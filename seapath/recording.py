@@ -35,6 +35,7 @@ from __future__ import annotations
 import dataclasses
 import errno
 import json
+import math
 import logging
 import os
 import struct
@@ -45,7 +46,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
-from . import calfile, config as config_mod
+from . import calfile, config as config_mod, health
 from .errors import InputFormatError
 from .io.inputs import InputPipeline, InputSpec
 from .io.transports import DATA, PPS, Chunk
@@ -336,12 +337,22 @@ def replay_recording(directory: str | Path, solution_path: str | Path,
     stepper = NavStepper(proc)
     report = RecordingReport()
     start = time.perf_counter()
+    t_tick = [math.nan]
+    specs = input_specs(cfg)
+    states = health.for_inputs(cfg.health, [(sp.name, sp.role) for sp in specs], lambda: t_tick[0])
+    feed = health.PipelineFeed(states, [sp.name for sp in specs if sp.role == "gnss"])
+    names = [sp.name for sp in specs]
     with SolutionWriter(solution_path) as out:
-        for _, chunks in rec.ticks():
+        for t_tick[0], chunks in rec.ticks():
             step = pipeline.step(chunks)
+            feed.step(t_tick[0], pipeline.activity(), health.last_arrivals(chunks, names),
+                      proc.gnss.counters.get("smoother_unhealthy", 0) if proc.gnss is not None else 0)
             sol = stepper.push(imu_arrays(step.imu), step.records)
             report.ticks += 1
+            state = states.evaluate(proc.snapshot.status)
+            proc.settle()                    # as the daemon: after the step's telegrams
             if sol is not None:
+                sol.health = [state] * sol.t.size
                 out.write(sol)
                 report.samples += sol.t.size
     report.wall_s = time.perf_counter() - start

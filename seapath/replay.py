@@ -16,7 +16,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from . import calfile, config as config_mod
+from . import calfile, config as config_mod, health
 from .io import textfiles
 from .io.nmea_in import NmeaDecoder, NmeaGnssAssembler
 from .processor import AIDING, ImuArrays, Processor
@@ -24,7 +24,7 @@ from .progress import Progress
 from .solution import SolutionWriter
 
 log = logging.getLogger(__name__)
-CHUNK_SAMPLES = 4000
+CHUNK_SAMPLES = 1000
 
 
 @dataclass
@@ -121,6 +121,8 @@ def run_replay(inputs: ReplayInputs, solution_path: str | Path, cfg: config_mod.
                           warnings=list(imu.warnings) + warnings)
     for note in report.aiding_notes:
         log.info(note)
+    states = health.sensor_time_health(sorted(used & {"gnss", "heading", "speedlog"}), lambda: proc.snapshot.t,
+                                       health.rules(cfg.health))
     start = time.perf_counter()
     bar = Progress(float(len(imu)), "replay") if progress else None
     ev_i = 0
@@ -133,6 +135,8 @@ def run_replay(inputs: ReplayInputs, solution_path: str | Path, cfg: config_mod.
                 j += 1
             block = proc.push(ImuArrays(imu.t[i0:i1], imu.dtheta[i0:i1], imu.dv[i0:i1],
                                         imu.temperature[i0:i1], imu.mag[i0:i1]), events[ev_i:j])
+            health.feed_records(states, block.t, events[ev_i:j])
+            block.health = [states.evaluate(proc.snapshot.status)] * block.t.size
             ev_i = j
             out.write(block)
             if on_block is not None:

@@ -3,13 +3,15 @@
 Columns (degrees, metres, m/s; heave + down at the IMU point)::
 
     t,lat,lon,h,vn,ve,vd,roll,pitch,heading,heave,
-    heave_rate,sigma_roll,sigma_pitch,sigma_heading,sigma_horizontal,quality,status
+    heave_rate,sigma_roll,sigma_pitch,sigma_heading,sigma_horizontal,quality,status,health
 
 ``sigma_roll``/``sigma_pitch``/``sigma_heading`` are the 1-sigma attitude errors
 about north, east and down in degrees (about the body axes for small tilts);
 ``sigma_horizontal`` is the horizontal position 1-sigma [m]; ``quality`` is the GGA
 quality (0 invalid, 1/2/4/5 GNSS, 6 dead reckoning); ``status`` is the attitude
-state (LEVELLING, ALIGNING, NOMINAL). Unknown values are empty fields.
+state (LEVELLING, ALIGNING, NOMINAL); ``health`` the solution's health state
+(:mod:`seapath.health`: ABSENT, ALIGNING, NOMINAL, DEGRADED, INVALID; on the host
+clock live, on sensor time in a replay). Unknown values are empty fields.
 
 Then the motion columns (:mod:`seapath.fusion.lever`; metres, m/s, seconds; heave + down)::
 
@@ -39,7 +41,8 @@ from .fusion.lever import POINT_QUANTITIES, MotionBlock, point_columns
 from .processor import SolutionBlock
 
 BASE_COLUMNS = ("t", "lat", "lon", "h", "vn", "ve", "vd", "roll", "pitch", "heading", "heave", "heave_rate",
-                "sigma_roll", "sigma_pitch", "sigma_heading", "sigma_horizontal", "quality", "status")
+                "sigma_roll", "sigma_pitch", "sigma_heading", "sigma_horizontal", "quality", "status", "health")
+TEXT_COLUMNS = ("status", "health")
 _FORMATS = ("%.5f", "%.9f", "%.9f", "%.3f", "%.4f", "%.4f", "%.4f", "%.5f", "%.5f", "%.5f", "%.4f", "%.4f",
             "%.5f", "%.5f", "%.5f", "%.3f")
 MOTION_COLUMNS = (("surge", "%.4f"), ("sway", "%.4f"), ("heave_period", "%.2f"), ("heave_settled", "%d"),
@@ -101,12 +104,13 @@ class SolutionWriter:
         lines = []
         finite = np.isfinite(cols).all(axis=1).tolist()
         row_fmt = ",".join(_FORMATS)
-        for row, ok, q, st, extra in zip(cols.tolist(), finite, b.quality.tolist(), b.status, motion):
+        health = b.health if b.health is not None else [""] * b.t.size
+        for row, ok, q, st, hs, extra in zip(cols.tolist(), finite, b.quality.tolist(), b.status, health, motion):
             if ok:                                   # the common case: one format for the whole row
                 head = row_fmt % tuple(row)
             else:
                 head = ",".join("" if not math.isfinite(x) else fmt % x for fmt, x in zip(_FORMATS, row))
-            lines.append(",".join([head, str(q), st, *extra]))
+            lines.append(",".join([head, str(q), st, hs, *extra]))
         if lines:
             self._f.write("\n".join(lines) + "\n")
         self.rows += len(lines)
@@ -134,7 +138,7 @@ def read_solution(path: str | Path) -> dict[str, np.ndarray]:
     out: dict[str, np.ndarray] = {}
     for j, name in enumerate(header):
         col = [r[j] if j < len(r) else "" for r in rows]
-        if name == "status":
+        if name in TEXT_COLUMNS:
             out[name] = np.array(col)
         else:
             out[name] = np.array([float(x) if x else math.nan for x in col])

@@ -30,6 +30,7 @@ from .io.imu_frame import ImuFrameEncoder
 from .io.inputs import InputPipeline
 from .io.transports import (DATA, FileReader, InputReader, SerialReader, TcpClientReader, TcpServerReader,
                             UdpReader)
+from .health import last_arrivals
 from .processor import ImuArrays
 from .recording import RecordingWriter, config_record, imu_arrays, input_specs
 
@@ -137,6 +138,7 @@ class LiveSource:
         header = {"format": 1, "inputs": [s.__dict__ for s in specs], "config": config_record(cfg)}
         self.recorder = RecordingWriter(cfg.log.directory, header, cfg.recording) if record else None
         self.steps = 0
+        self.t_step = float("nan")          # host time of the last step (the health clock, recorded in the tick)
         self.data_ready = threading.Event()
         for r in self.readers:
             r.wakeup = self.data_ready
@@ -164,10 +166,8 @@ class LiveSource:
         self.steps += 1
         imu = self.pipeline.imu_index
         t_rx = min((c.t_rx for i, c in chunks if i == imu and c.kind == DATA), default=float("nan"))
-        last: dict[str, float] = {}
-        for i, c in chunks:
-            name = self.readers[i].name
-            last[name] = max(last.get(name, c.t_rx), c.t_rx)
+        self.t_step = now
+        last = last_arrivals(chunks, [r.name for r in self.readers])
         return SourceBlock(imu_arrays(out.imu), [], out.records, t_rx, last)
 
     def health(self) -> dict[str, Any]:
