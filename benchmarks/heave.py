@@ -8,7 +8,8 @@ the processor of ``seapath run`` fed the same data: the default configuration
 truth at the point is ``heave_imu + (C_nb r)_d - r_d`` with the true attitude.
 Surge and sway are scored on a straight transit against the horizontal
 displacement about the (fitted) mean track. Prints a table and writes
-``benchmarks/results/heave.json``.
+``benchmarks/results/heave.json`` (RMS errors, and the largest real-time and
+delayed errors at the IMU: ``rt_err_max_m``, ``delayed_err_max_m``).
 
 Table: ``period`` is the complementary filter's heave period, ``advice`` the
 period of least predicted error for the measured sea (auto mode only).
@@ -31,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import installation_config, rms
+from benchmarks.common import installation_config, maxabs, rms
 from seapath.fusion.rotation import euler_to_dcm
 from seapath.io.nmea_in import NmeaDecoder, NmeaGnssAssembler
 from seapath.processor import ImuArrays, Processor, SolutionBlock
@@ -107,6 +108,8 @@ def score(sol: SolutionBlock, tr: TruthBlock, settle_s: float) -> dict:
            "rt_err_m": rms(sol.heave[m] - tr.heave[m]), "rt_point_err_m": rms(mo.point_heave[m, k] - truth_p[m]),
            "delayed_err_m": rms(mo.delayed_heave[d] - np.interp(ep[d], tr.t, tr.heave)),
            "delayed_point_err_m": rms(mo.point_delayed_heave[d, k] - np.interp(ep[d], tr.t, truth_p)),
+           "rt_err_max_m": maxabs(sol.heave[m] - tr.heave[m]),
+           "delayed_err_max_m": maxabs(mo.delayed_heave[d] - np.interp(ep[d], tr.t, tr.heave)),
            "heave_rate_err_mps": rms(sol.heave_rate[m] - np.gradient(tr.heave, tr.t)[m]),
            "divergence_alarm_s": float(np.sum(mo.divergence_alarm) / 200.0),
            "divergence_rms_max_m": float(np.nanmax(mo.heave_divergence)) if np.isfinite(mo.heave_divergence).any()

@@ -5,6 +5,10 @@ the same Processor as ``seapath run``, aided only by a heading device and the
 speed log, and scores roll, pitch and heading against truth after the first
 ``--settle`` seconds. Prints a table and writes ``benchmarks/results/mru.json``.
 
+Each case also records the heading maximum, the heave error where the heave
+filter has settled and, where the case has a position, the horizontal error
+(RMS and max), so that ``python -m benchmarks`` can tabulate them.
+
     python -m benchmarks.mru [--seeds 3] [--duration 600] [--settle 120]
 """
 from __future__ import annotations
@@ -18,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import maxabs, rms, run_scenario
+from benchmarks.common import Run, maxabs, rms, run_scenario
 from seapath.fusion.mru import Mru, MruConfig
 from seapath.sim.scenarios import override
 from seapath.sim.simulator import LiveSimulator
@@ -31,7 +35,27 @@ CASES = [
     ("circle, heading + speed log", "circle", {"heading", "speedlog"}, 0.2),
     ("circle, heading, NO speed log", "circle", {"heading"}, None),
     ("fastcraft, heading + speed log", "fastcraft", {"heading", "speedlog"}, None),
+    ("transit, speed log, NO heading", "transit", {"speedlog"}, None),
+    ("transit, NO aiding (gravity only)", "transit", set(), None),
 ]
+
+
+def horizontal_error_m(run: Run) -> np.ndarray:
+    """Horizontal position error of the IMU point [m], shape (N,) (nan where there is no position)."""
+    s, tr = run.solution, run.truth
+    dn = (s.lat - tr.lat) * 6.371e6
+    de = (s.lon - tr.lon) * 6.371e6 * np.cos(tr.lat)
+    return np.hypot(dn, de)
+
+
+def extra_errors(run: Run, m: np.ndarray) -> dict:
+    """Heading max, heave (where the heave filter has settled) and horizontal position RMS/max after ``m``."""
+    e = run.errors_deg()
+    settled = run.solution.motion.heave_settled if run.solution.motion is not None else np.ones_like(m)
+    dh = (run.solution.heave - run.truth.heave)[m & settled]
+    dp = horizontal_error_m(run)[m]
+    return {"heading_max": maxabs(e["heading"][m]), "heave_rms_m": rms(dh), "heave_max_m": maxabs(dh),
+            "horizontal_rms_m": rms(dp), "horizontal_max_m": maxabs(dp)}
 
 
 def accuracy(seeds: int, duration: float, settle: float) -> list[dict]:
@@ -46,13 +70,19 @@ def accuracy(seeds: int, duration: float, settle: float) -> list[dict]:
                 "seed": seed, "roll_rms": rms(e["roll"][m]), "pitch_rms": rms(e["pitch"][m]),
                 "heading_rms": rms(e["heading"][m]), "roll_max": maxabs(e["roll"][m]),
                 "pitch_max": maxabs(e["pitch"][m]), "alignment_s": r.processor.mru.alignment_time_s,
-                "us_per_sample": r.wall_s / r.solution.t.size * 1e6, "samples": int(r.solution.t.size)})
-        worst = {k: max(s[k] for s in per_seed) for k in ("roll_rms", "pitch_rms", "heading_rms", "roll_max",
-                                                          "pitch_max")}
+                "us_per_sample": r.wall_s / r.solution.t.size * 1e6, "samples": int(r.solution.t.size),
+                **extra_errors(r, m)})
+        worst = {k: _worst(s[k] for s in per_seed) for k in per_seed[0] if k.endswith(("_rms", "_max", "_m"))}
         rows.append({"case": name, "scenario": scn, "aiding": sorted(aiding), "target_rms_deg": target,
                      "worst_over_seeds": worst, "seeds": per_seed,
                      "pass": None if target is None else bool(max(worst["roll_rms"], worst["pitch_rms"]) <= target)})
     return rows
+
+
+def _worst(values) -> float:
+    """The largest of ``values`` ignoring nan (nan if all are)."""
+    finite = [v for v in values if v is not None and math.isfinite(v)]
+    return max(finite) if finite else math.nan
 
 
 def coning(duration: float = 120.0) -> dict:

@@ -5,7 +5,10 @@ Simulated scenarios with the factory-calibrated MEMS grade, GNSS 5 Hz over NMEA
 HDT (0.05 deg) where stated, through the same Processor as ``seapath run``.
 Errors are those of the 200 Hz output (MRU core corrected by the smoother)
 after ``--settle`` seconds. Prints a table and writes
-``benchmarks/results/smoother.json``.
+``benchmarks/results/smoother.json``. Each case records roll, pitch, heading,
+heave and horizontal position errors (RMS and max), the smoother's update times
+and the processor's real-time factor; ``replay`` the whole-replay real-time
+factor (files in, CSV out).
 
     python -m benchmarks.smoother [--duration 600] [--settle 120] [--seed 1]
 """
@@ -14,6 +17,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -21,19 +26,13 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.common import installation_config, maxabs, rms, run_scenario
+from benchmarks.mru import extra_errors, horizontal_error_m as horizontal_error
 from seapath.replay import ReplayInputs, run_replay
 from seapath.sim import dataset
 from seapath.sim.scenarios import override
 
 RESULTS = Path(__file__).resolve().parent / "results"
 OUTAGE = (300.0, 360.0)
-
-
-def horizontal_error(run) -> np.ndarray:
-    s, tr = run.solution, run.truth
-    dn = (s.lat - tr.lat) * 6.371e6
-    de = (s.lon - tr.lon) * 6.371e6 * np.cos(tr.lat)
-    return np.hypot(dn, de)
 
 
 def score(run, settle: float) -> dict:
@@ -43,7 +42,7 @@ def score(run, settle: float) -> dict:
     st = run.processor.gnss.stats() if run.processor.gnss is not None else {}
     return {"roll_rms": rms(e["roll"][m]), "pitch_rms": rms(e["pitch"][m]), "heading_rms": rms(e["heading"][m]),
             "roll_max": maxabs(e["roll"][m]), "pitch_max": maxabs(e["pitch"][m]),
-            "horizontal_rms_m": rms(horizontal_error(run)[m]),
+            **extra_errors(run, m),
             "update_ms_median": st.get("update_ms_median"), "update_ms_p99": st.get("update_ms_p99"),
             "update_ms_max": st.get("update_ms_max"), "fixes_rejected": st.get("fixes_rejected"),
             "restarts": st.get("restarts", 0.0), "processor_realtime_factor": (t[-1] - t[0]) / run.wall_s}
@@ -62,17 +61,30 @@ def outage_case(duration: float, settle: float, seed: int) -> dict:
             "roll_rms_in_outage": rms(e["roll"][inside]), "pitch_rms_in_outage": rms(e["pitch"][inside]),
             "largest_step_after_m": float(np.max(np.abs(np.diff(err[after])))) if after.any() else math.nan,
             "horizontal_error_5s_after_m": float(err[int(np.searchsorted(t, OUTAGE[1] + 5.0))]),
-            **{k: v for k, v in score(run, settle).items() if k.endswith("_rms") or k == "horizontal_rms_m"}}
+            **{k: v for k, v in score(run, settle).items() if k.endswith(("_rms", "_max", "_rms_m", "_max_m"))}}
 
 
 def replay_speed(duration: float, seed: int) -> dict:
-    """Whole-replay real-time factor: files in, solution CSV out, smoother inline."""
+    """Whole-replay real-time factor: files in, solution CSV out, smoother inline.
+
+    Measured twice: :func:`run_replay` in this process (reading, processing,
+    writing), and the command ``seapath replay`` in a child process, timed from
+    start to exit (interpreter start and imports included).
+    """
     with tempfile.TemporaryDirectory() as d:
         info = dataset.write_dataset(d, "transit", duration, seed=seed)
         scn = override("transit", seed=seed)
-        rep = run_replay(ReplayInputs(str(info.files["imu.txt"]), nmea=str(info.files["nmea.txt"])),
-                         Path(d) / "solution.csv", installation_config(scn), progress=False)
-    return {"replay_realtime_factor": rep.realtime_factor, "wall_s": rep.wall_s, "duration_s": rep.duration_s}
+        imu, nmea = str(info.files["imu.txt"]), str(info.files["nmea.txt"])
+        rep = run_replay(ReplayInputs(imu, nmea=nmea), Path(d) / "solution.csv", installation_config(scn),
+                         progress=False)
+        lever = ",".join(f"{x:g}" for x in scn.lever_imu_to_antenna_b)
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "seapath", "replay", "--imu", imu, "--nmea", nmea,
+                        f"--lever-arm-antenna={lever}", "--no-progress", "--solution", str(Path(d) / "cli.csv")],
+                       check=True, capture_output=True)
+        cli_wall = time.perf_counter() - t0
+    return {"replay_realtime_factor": rep.realtime_factor, "wall_s": rep.wall_s, "duration_s": rep.duration_s,
+            "cli_wall_s": cli_wall, "cli_realtime_factor": rep.duration_s / cli_wall}
 
 
 def main() -> None:
@@ -81,8 +93,11 @@ def main() -> None:
     ap.add_argument("--settle", type=float, default=120.0)
     ap.add_argument("--seed", type=int, default=1)
     a = ap.parse_args()
+    if a.duration < OUTAGE[1] + 10.0:
+        ap.error(f"--duration must be at least {OUTAGE[1] + 10.0:.0f} s: the outage case ends at {OUTAGE[1]:.0f} s")
     started = time.time()
     cases = {
+        "transit, GNSS + HDT + speed log": ("transit", {"gnss", "heading", "speedlog"}, {}),
         "transit, GNSS + HDT": ("transit", {"gnss", "heading"}, {}),
         "transit, GNSS only": ("transit", {"gnss"}, {}),
         "circle, GNSS + HDT": ("circle", {"gnss", "heading"}, {}),
@@ -112,7 +127,8 @@ def main() -> None:
           f"{outage['largest_step_after_m']:.2f} m")
     print(f"outliers: position RMS {worse * 100:+.1f} % against clean (target <= +10 %)")
     print(f"whole replay (files in, CSV out): {speed['replay_realtime_factor']:.0f}x real time "
-          f"({speed['wall_s']:.1f} s for {speed['duration_s']:.0f} s; target 100x)")
+          f"({speed['wall_s']:.1f} s for {speed['duration_s']:.0f} s; target 100x); 'seapath replay' command "
+          f"{speed['cli_realtime_factor']:.0f}x ({speed['cli_wall_s']:.1f} s, process start included)")
     RESULTS.mkdir(exist_ok=True)
     out = {"benchmark": "smoother", "command": "python -m benchmarks.smoother", "args": vars(a), "cases": rows,
            "outage": outage, "outliers_position_rms_change": worse, "replay": speed, "wall_s": time.time() - started}

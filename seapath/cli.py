@@ -105,14 +105,24 @@ def build_parser() -> argparse.ArgumentParser:
     co.add_argument("--timeout", type=_positive, default=10.0, help="with --once: seconds to wait")
     co.add_argument("--threshold-deg", type=_positive, default=0.5, help="flag units of one vessel that disagree "
                     "by more (heave: 0.5 m)")
+
+    rep = sub.add_parser("report", help="PNG plots and an HTML summary of a solution file (needs seapath[report])")
+    rep.add_argument("solution", metavar="SOLUTION", help="solution CSV (its -delayed.csv beside it is used too)")
+    rep.add_argument("--truth", help="truth.csv of a simulated dataset: errors against it")
+    rep.add_argument("--out", required=True, help="output directory (PNG files and index.html)")
     return p
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from . import config
+    from . import config, logsetup
     from .daemon import Daemon
     cfg = config.load(args.config)
-    return Daemon(cfg, duration_s=args.duration).run()
+    daemon = Daemon(cfg, duration_s=args.duration)
+    daemon.log_files = logsetup.install_from_config(cfg.log, level="DEBUG" if args.verbose else None)
+    try:
+        return daemon.run()
+    finally:
+        daemon.log_files.close()
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
@@ -176,7 +186,9 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 def _cmd_check_config(args: argparse.Namespace) -> int:
     import json
     from . import calfile, config
+    from .daemon import check_runtime
     cfg = config.load(args.file)
+    check_runtime(cfg)
     cal = config.calibration_path(cfg)
     if cal is not None:
         calfile.load_calibration(cal)
@@ -196,8 +208,20 @@ def _cmd_console(args: argparse.Namespace) -> int:
     return con.run(sys.stdout, once=args.once, as_json=args.json, timeout_s=args.timeout)
 
 
+def _cmd_report(args: argparse.Namespace) -> int:
+    from .report import write_report
+    rep = write_report(args.solution, args.out, truth=args.truth)
+    for p in rep.images:
+        print(p)
+    print(rep.html)
+    ttn = rep.summary["time_to_nominal_s"]
+    print(f"{rep.summary['duration_s']:.1f} s of solution, NOMINAL after "
+          f"{'never' if ttn is None else f'{ttn:.1f} s'}; open {rep.html}", file=sys.stderr)
+    return 0
+
+
 COMMANDS = {"run": _cmd_run, "simulate": _cmd_simulate, "replay": _cmd_replay, "check-config": _cmd_check_config,
-            "calibrate": _cmd_calibrate, "console": _cmd_console}
+            "calibrate": _cmd_calibrate, "console": _cmd_console, "report": _cmd_report}
 
 
 def _join_negative_vectors(argv: list[str]) -> list[str]:

@@ -29,41 +29,12 @@ from seapath.daemon import Daemon
 from seapath.io.nmea import checksum
 from seapath.sim.scenarios import get_scenario, override
 from seapath.sources import SimulatorEmitter
+from loopback import UdpSink, free_udp_port
 from test_io_serial_pty import Cable, wait_for
 
 
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class Sink:
-    """A UDP receiver on loopback: every datagram with its arrival time."""
-
-    def __init__(self) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.2)
-        self.port = self.sock.getsockname()[1]
-        self.lines: list[tuple[float, str]] = []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data = self.sock.recv(65536)
-            except socket.timeout:
-                continue
-            now = time.monotonic()
-            self.lines.extend((now, ln) for ln in data.decode("ascii", "replace").splitlines() if ln)
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2)
-        self.sock.close()
+class Sink(UdpSink):
+    """The telegram sink, read as the bridge reads it."""
 
     def psxn20(self) -> list[tuple[float, tuple[int, ...]]]:
         out = []

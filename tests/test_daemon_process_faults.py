@@ -32,57 +32,20 @@ import pytest
 from seapath.io.transports import serial_pair
 from seapath.recording import open_recording, replay_recording
 from seapath.sources import SimulatorEmitter, fd_writer
+from loopback import UdpSink, free_udp_port
 
 START_TIMEOUT_S = 30.0
 
 
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class TelegramSink:
-    """UDP socket on 127.0.0.1 that receives the daemon's telegrams, with receive times."""
-
-    def __init__(self) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.1)
-        self.port = self.sock.getsockname()[1]
-        self.received: list[tuple[float, bytes]] = []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data = self.sock.recv(65536)
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-            self.received.append((time.monotonic(), data))
-
-    def since(self, t: float) -> list[bytes]:
-        return [d for tr, d in list(self.received) if tr >= t]
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2.0)
-        self.sock.close()
-
-
 class LiveDaemon:
-    """``seapath run`` fed by a simulated serial IMU (pty) and UDP GNSS, telegrams to a TelegramSink."""
+    """``seapath run`` fed by a simulated serial IMU (pty) and UDP GNSS, telegrams to a UdpSink."""
 
     def __init__(self, tmp: Path, logs: Path) -> None:
         self.tmp, self.logs = tmp, logs
         self.master, self.slave, pty_path = serial_pair()
         os.set_blocking(self.master, False)      # a dead daemon must not block the emitter (write errors)
         self.gnss_port = free_udp_port()
-        self.sink = TelegramSink()
+        self.sink = UdpSink()
         self.config = tmp / "seapath.toml"
         self.config.write_text(f'''
 [[input]]

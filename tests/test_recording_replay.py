@@ -20,12 +20,7 @@ from seapath.daemon import Daemon
 from seapath.io.transports import serial_pair
 from seapath.recording import open_recording, replay_recording
 from seapath.sources import SimulatorEmitter, fd_writer
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from loopback import free_udp_port
 
 
 def live_config(tmp: Path, imu_path: str, udp_port: int) -> config.Config:
