@@ -155,11 +155,16 @@ class ImuCalibration:
     accel: TriadCalibration = field(default_factory=TriadCalibration)
     mag: MagCalibration = field(default_factory=MagCalibration)
 
+    @property
+    def increments_identity(self) -> bool:
+        """True when :meth:`compensate_increments` returns its input (gyro and accelerometer uncalibrated)."""
+        return self.gyro.is_identity and self.accel.is_identity
+
     def compensate_increments(self, dtheta_s: Array, dv_s: Array, dt: Array,
                               temperature_c: Array) -> tuple[Array, Array]:
         """Apply eq. (2) to increments (N, 3) over intervals ``dt`` (N,): via the mean rate."""
         dt = np.asarray(dt, dtype=float).reshape(-1, 1)
-        if self.gyro.is_identity and self.accel.is_identity:
+        if self.increments_identity:
             return np.array(dtheta_s, dtype=float), np.array(dv_s, dtype=float)
         w = self.gyro.compensate(dtheta_s / dt, temperature_c) * dt
         a = self.accel.compensate(dv_s / dt, temperature_c) * dt

@@ -70,6 +70,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .heave import cutoff_ratio, error_spectrum, noise_factor
+from .heave_delayed import SMALL_BLOCK
 
 Array = NDArray[np.float64]
 
@@ -208,6 +209,8 @@ class AutoHeave:
         The value of bin ``k`` is known once bin ``k + produced_lag`` is complete;
         a design made from it applies from the bin after that.
         """
+        if values.size == 0:                                        # nothing new (most IMU epochs)
+            return
         k = np.arange(k_first, k_first + values.size)
         values = values[k > self._ignore_until_k]
         k = k[k > self._ignore_until_k]
@@ -215,6 +218,8 @@ class AutoHeave:
         n = x.size // AUTO_DECIMATION * AUTO_DECIMATION
         k_last = (k[-1] if k.size else k_first) - (x.size - n)      # bin of the last value used now
         self._pending = x[n:]
+        if n == 0:                                                  # no complete spectrum sample yet
+            return
         samples = x[:n].reshape(-1, AUTO_DECIMATION).mean(axis=1)
         for i, sample in enumerate(samples.tolist()):
             self._buf = np.append(self._buf[-int(AUTO_WINDOW_S * self.fs) + 1:], sample)
@@ -251,6 +256,10 @@ class AutoHeave:
         design that follows no other; the fallback where there is none.
         """
         self._add_bins(bins, bins_k0)
+        small = self._update_small(t.tolist(), a_down.tolist(), fallback_x.tolist(),
+                                   fallback_v.tolist()) if t.size <= SMALL_BLOCK else None
+        if small is not None:
+            return small
         k = np.floor(t / self.bin_s).astype(int) - 1              # last complete bin of each epoch
         tau = t - (k + 1) * self.bin_s
         i = k - self._k_out0
@@ -266,6 +275,32 @@ class AutoHeave:
         if k.size:
             self._trim(int(k.min()))
         return out_x, out_v, ok
+
+    def _update_small(self, t: list[float], a_down: list[float], fallback_x: list[float],
+                      fallback_v: list[float]) -> tuple[Array, Array, Array] | None:
+        """:meth:`update` epoch by epoch after the bins are added: the same arithmetic without array overhead
+        (None, nothing done, for a non-finite epoch)."""
+        rows, n_out = self._out, self._out.shape[0]
+        out = []
+        if not all(map(math.isfinite, t)):
+            return None
+        for ti, ai, fx, fv in zip(t, a_down, fallback_x, fallback_v):
+            k = math.floor(ti / self.bin_s) - 1
+            tau = ti - (k + 1) * self.bin_s
+            i = k - self._k_out0
+            x0, v0, w = rows[i].tolist() if 0 <= i < n_out else (math.nan, math.nan, math.nan)
+            a = ai if math.isfinite(ai) else 0.0
+            x, v = x0 + v0 * tau + 0.5 * a * tau * tau, v0 + a * tau
+            if math.isfinite(x) and w > 0.0:
+                fx, fv = (w * x + (1.0 - w) * (fx if math.isfinite(fx) else 0.0),
+                          w * v + (1.0 - w) * (fv if math.isfinite(fv) else 0.0))
+                out.append((fx, fv, True))
+            else:
+                out.append((fx, fv, False))
+        if t:
+            self._trim(math.floor(min(t) / self.bin_s) - 1)
+        xs, vs, ok = zip(*out) if out else ((), (), ())
+        return np.array(xs, dtype=float), np.array(vs, dtype=float), np.array(ok, dtype=bool)
 
     def _add_bins(self, bins: Array, k0: int) -> None:
         if bins.size == 0:

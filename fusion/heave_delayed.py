@@ -73,6 +73,8 @@ DIVERGENCE_TIME_S = 60.0        # time constant of the RMS difference
 DIVERGENCE_MIN_S = 10.0         # no alarm before this much compared data
 DIVERGENCE_CLEAR = 0.8          # alarm clears below this fraction of the limit
 _NFFT = 2**18
+_EMPTY = np.zeros(0)
+_EMPTY.flags.writeable = False
 
 
 def target_response(omega: Array, cutoff_period_s: float) -> Array:
@@ -129,6 +131,12 @@ def frequency_response(wave_period_s: float, delay_s: float = 150.0, bin_s: floa
     return -omega * omega * fir_response(h_x, wave_period_s, bin_s)
 
 
+def _cubic(f, p0, p1, p2, p3):  # type: ignore[no-untyped-def]
+    """4-point Lagrange cubic through ``p0..p3`` at ``-1, 0, 1, 2``, at fraction ``f``: floats or arrays alike."""
+    return (-f * (f - 1.0) * (f - 2.0) / 6.0 * p0 + (f + 1.0) * (f - 1.0) * (f - 2.0) / 2.0 * p1
+            - (f + 1.0) * f * (f - 2.0) / 2.0 * p2 + (f + 1.0) * f * (f - 1.0) / 6.0 * p3)
+
+
 def _lagrange4(series: Array, u: Array) -> Array:
     """Cubic Lagrange interpolation of a uniform series at fractional indices ``u`` (nan outside)."""
     out = np.full(u.shape, math.nan)
@@ -137,10 +145,48 @@ def _lagrange4(series: Array, u: Array) -> Array:
     if not ok.any():
         return out
     i, f = i[ok], u[ok] - i[ok]
-    p0, p1, p2, p3 = series[i - 1], series[i], series[i + 1], series[i + 2]
-    out[ok] = (-f * (f - 1.0) * (f - 2.0) / 6.0 * p0 + (f + 1.0) * (f - 1.0) * (f - 2.0) / 2.0 * p1
-               - (f + 1.0) * f * (f - 2.0) / 2.0 * p2 + (f + 1.0) * f * (f - 1.0) / 6.0 * p3)
+    out[ok] = _cubic(f, series[i - 1], series[i], series[i + 1], series[i + 2])
     return out
+
+
+def _lagrange4_at(series: Array, u: float) -> float:
+    """:func:`_lagrange4` at one fractional index (the per-sample path: no array overhead)."""
+    if not math.isfinite(u):
+        return math.nan
+    i = math.floor(u)
+    if i < 1 or i + 2 >= series.size:
+        return math.nan
+    p0, p1, p2, p3 = series[i - 1:i + 3].tolist()
+    return _cubic(u - i, p0, p1, p2, p3)
+
+
+def _interp_increasing(x: float, xp: list[float], fp: list[float]) -> float:
+    """``np.interp(x, xp, fp)`` for strictly increasing ``xp``, the same arithmetic (per-sample path)."""
+    if x < xp[0]:
+        return fp[0]
+    last = len(xp) - 1
+    if x >= xp[last]:
+        return fp[last]
+    j = 0
+    while xp[j + 1] <= x:
+        j += 1
+    return interp_between(x, xp[j], xp[j + 1], fp[j], fp[j + 1])
+
+
+def interp_between(x: float, x0: float, x1: float, f0: float, f1: float) -> float:
+    """``np.interp`` at ``x0 <= x < x1`` from the knots ``(x0, f0)``, ``(x1, f1)``: numpy's arithmetic, bit for bit."""
+    if x0 == x:
+        return f0
+    slope = (f1 - f0) / (x1 - x0)
+    y = slope * (x - x0) + f0
+    if y != y:                                           # numpy's fallback from the other knot
+        y = slope * (x - x1) + f1
+        if y != y and f0 == f1:
+            y = f0
+    return y
+
+
+SMALL_BLOCK = 32                 # blocks up to this many epochs take the per-sample (pure Python) paths
 
 
 class DelayedHeave:
@@ -186,7 +232,7 @@ class DelayedHeave:
     def update(self, t: Array, a_down: Array) -> tuple[Array, Array, Array]:
         """Push a block; return ``(t_delayed, heave, heave_rate)`` (N,) for the epochs ``t - delay_s``."""
         t = np.asarray(t, dtype=float)
-        self.new_outputs, self.new_bins = np.zeros(0), np.zeros(0)
+        self.new_outputs, self.new_bins = _EMPTY, _EMPTY
         if t.size:
             self._push(t, np.asarray(a_down, dtype=float))
         t_del = t - self.delay_s
@@ -203,7 +249,13 @@ class DelayedHeave:
 
     def at(self, t_epoch: Array) -> tuple[Array, Array]:
         """Delayed heave and rate at epochs already computed (NaN elsewhere)."""
-        u = (np.asarray(t_epoch, dtype=float) / self.bin_s - 0.5) - self._k_out0
+        t_epoch = np.asarray(t_epoch, dtype=float)
+        if t_epoch.size <= SMALL_BLOCK and t_epoch.ndim == 1:
+            u = [(te / self.bin_s - 0.5) - self._k_out0 for te in t_epoch.tolist()]
+            out = np.array([(_lagrange4_at(self._x, ui), _lagrange4_at(self._v, ui)) for ui in u],
+                           dtype=float).reshape(-1, 2)
+            return out[:, 0], out[:, 1]
+        u = (t_epoch / self.bin_s - 0.5) - self._k_out0
         return _lagrange4(self._x, u), _lagrange4(self._v, u)
 
     # -- binning ------------------------------------------------------------------------
@@ -218,6 +270,8 @@ class DelayedHeave:
         if t[0] - self._t_last > 2.0 * self.delay_s:      # a long outage: start over
             self.reset()
             return self._push(t, a)
+        if t.size <= SMALL_BLOCK and self._push_small(t.tolist(), a.tolist()):
+            return None
         t_prev = np.concatenate([[self._t_last], t[:-1]])
         dt = t - t_prev
         good = np.isfinite(a) & (dt > 0.0) & (dt <= self.max_gap_s)
@@ -239,6 +293,37 @@ class DelayedHeave:
             means = np.where(dc >= 0.5 * self.bin_s, dv / dc, math.nan)
         if means.size:
             self._filter(means)
+
+    def _push_small(self, t: list[float], a: list[float]) -> bool:
+        """:meth:`_push` sample by sample, the same arithmetic without array overhead; False (nothing done)
+        unless the epochs strictly increase (np.interp's knots)."""
+        knots, cum_v, cum_c = [self._t_last], [0.0], [0.0]
+        sv = sc = 0.0
+        for ti, ai in zip(t, a):
+            dt = ti - knots[-1]
+            if not dt > 0.0:
+                return False
+            if dt <= self.max_gap_s and math.isfinite(ai):
+                sv += ai * dt
+                sc += dt
+            knots.append(ti)
+            cum_v.append(sv)
+            cum_c.append(sc)
+        k_end = int(math.floor(t[-1] / self.bin_s))
+        v_e, c_e = -self._open_v, -self._open_c           # the open bin's start on the cumulative scale
+        means = []
+        for k in range(self._k_open + 1, k_end + 1):      # each completed bin
+            v, c = _interp_increasing(k * self.bin_s, knots, cum_v), _interp_increasing(k * self.bin_s, knots, cum_c)
+            dv, dc, v_e, c_e = v - v_e, c - c_e, v, c
+            means.append(dv / dc if dc >= 0.5 * self.bin_s else math.nan)
+        if means:
+            self._open_v, self._open_c = sv - v_e, sc - c_e
+        else:
+            self._open_v, self._open_c = self._open_v + sv, self._open_c + sc
+        self._k_open, self._t_last = k_end, t[-1]
+        if means:
+            self._filter(np.array(means))
+        return True
 
     # -- FIR ----------------------------------------------------------------------------
     def _filter(self, means: Array) -> None:

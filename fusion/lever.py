@@ -44,8 +44,7 @@ from numpy.typing import NDArray
 from . import earth
 from .heave import RealtimeHeave
 from .heave_auto import TILT_SIGMA_RAD, AutoHeave
-from .heave_delayed import DelayedHeave, DivergenceMonitor
-from .rotation import euler_to_dcm
+from .heave_delayed import SMALL_BLOCK, DelayedHeave, DivergenceMonitor, interp_between
 
 Array = NDArray[np.float64]
 Vec3 = tuple[float, float, float]
@@ -206,21 +205,59 @@ class MotionBlock:
         return MotionBlock(names=blocks[0].names if blocks else (), **parts)
 
 
+def _rotate(c: tuple, u: tuple) -> tuple:
+    """``Rz(psi) Ry(theta) Rx(phi) u`` from ``c = (cos phi, sin phi, cos theta, sin theta, cos psi, sin psi)``.
+
+    Floats or broadcasting arrays alike; the entries are those of
+    :func:`~seapath.fusion.rotation.euler_to_dcm` and each row is summed as
+    ``(C_i0 u_0 + C_i2 u_2) + C_i1 u_1``, the order of ``np.einsum`` on three terms,
+    so that the scalar and the array path give the same bits.
+    """
+    cr, sr, cp, sp, ch, sh = c
+    u0, u1, u2 = u
+    return ((ch * cp * u0 + (ch * sp * cr + sh * sr) * u2) + (ch * sp * sr - sh * cr) * u1,
+            (sh * cp * u0 + (sh * sp * cr - ch * sr) * u2) + (sh * sp * sr + ch * cr) * u1,
+            (-sp * u0 + cp * cr * u2) + cp * sr * u1)
+
+
+def _rigid(level: tuple, yaw: tuple, w: tuple, r: tuple) -> tuple:
+    """:func:`lever_terms` of one rate ``w`` and lever ``r`` (components; floats or arrays alike)."""
+    r_lv = _rotate(level, r)
+    disp = (r_lv[0] - r[0], r_lv[1] - r[1], r_lv[2] - r[2])
+    wxr = (w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0])
+    vel_lv = _rotate(level, wxr)
+    off_n = _rotate(yaw, (disp[0] + r[0], disp[1] + r[1], disp[2] + r[2]))
+    return disp, vel_lv, off_n, _rotate(yaw, vel_lv)
+
+
 def lever_terms(roll: Array, pitch: Array, heading: Array, rate_b: Array,
                 levers_b: Array) -> tuple[Array, Array, Array, Array]:
     """Rigid-body terms (N, P, 3) for levers (P, 3): ``(R_lv - I) r``, ``R_lv (w x r)``, ``C_nb r``, ``C_nb (w x r)``."""
-    r_lv = euler_to_dcm(roll, pitch, np.zeros_like(roll))                    # (N, 3, 3)
-    rz = euler_to_dcm(np.zeros_like(roll), np.zeros_like(roll), heading)
-    disp = np.einsum("nij,pj->npi", r_lv, levers_b) - levers_b[None, :, :]
-    wxr = np.cross(rate_b[:, None, :], levers_b[None, :, :])                   # (N, P, 3)
-    vel_lv = np.einsum("nij,npj->npi", r_lv, wxr)
-    off_n = np.einsum("nij,npj->npi", rz, disp + levers_b[None, :, :])
-    return disp, vel_lv, off_n, np.einsum("nij,npj->npi", rz, vel_lv)
+    n, p = np.shape(roll)[0], levers_b.shape[0]
+    if n * p <= SMALL_BLOCK:                             # per epoch and point on floats
+        trig = [(math.cos(a), math.sin(a), math.cos(b), math.sin(b), math.cos(c), math.sin(c))
+                for a, b, c in zip(np.asarray(roll).tolist(), np.asarray(pitch).tolist(), np.asarray(heading).tolist())]
+        rows = [_rigid(g[:4] + (1.0, 0.0), (1.0, 0.0, 1.0, 0.0) + g[4:], w, r)
+                for g, w in zip(trig, np.asarray(rate_b).tolist()) for r in levers_b.tolist()]
+        out = np.array(rows, dtype=float).reshape(n, p, 4, 3)
+    else:
+        cr, sr, cp, sp, ch, sh = (f(a)[:, None] for a in (roll, pitch, heading) for f in (np.cos, np.sin))
+        one, zero = np.ones_like(cr), np.zeros_like(cr)
+        w, r = tuple(rate_b[:, None, k] for k in range(3)), tuple(levers_b[None, :, k] for k in range(3))
+        terms = _rigid((cr, sr, cp, sp, one, zero), (one, zero, one, zero, ch, sh), w, r)
+        out = np.stack([np.stack(np.broadcast_arrays(*v), axis=-1) for v in terms], axis=2)
+    return out[:, :, 0], out[:, :, 1], out[:, :, 2], out[:, :, 3]
 
 
 def place(lat: Array, lon: Array, h: Array, offset_n: Array) -> tuple[Array, Array, Array]:
     """Positions (N, P) of points at NED offsets ``offset_n`` (N, P, 3) from ``(lat, lon, h)`` (N,)."""
     rm, rn = earth.radii(lat)
+    if offset_n[..., 0].size <= SMALL_BLOCK:            # per epoch and point on floats
+        rows = [[(la + o[0] / (m + hi), lo + o[1] / ((r + hi) * math.cos(la)), hi - o[2]) for o in offs]
+                for la, lo, hi, m, r, offs in zip(lat.tolist(), lon.tolist(), h.tolist(), rm.tolist(), rn.tolist(),
+                                                  offset_n.tolist())]
+        out = np.array(rows, dtype=float).reshape(offset_n.shape)
+        return out[..., 0], out[..., 1], out[..., 2]
     rm, rn, lat_c, h_c = rm[:, None], rn[:, None], lat[:, None], h[:, None]
     return (lat_c + offset_n[..., 0] / (rm + h_c), lon[:, None] + offset_n[..., 1] / ((rn + h_c) * np.cos(lat_c)),
             h_c - offset_n[..., 2])
@@ -264,6 +301,12 @@ class _History:
         ts = self.t
         if ts.size < 2:
             return out
+        if t.size <= SMALL_BLOCK:
+            first, last = float(self._t[0]), float(self._t[self._n - 1])
+            for r, x in enumerate(t.tolist()):
+                if first <= x <= last:
+                    out[r] = self._at(x)
+            return out
         inside = (t >= ts[0]) & (t <= ts[-1])
         if not inside.any():
             return out
@@ -273,8 +316,17 @@ class _History:
             out[inside, k] = np.interp(t[inside], ts[lo:hi], self._v[lo:hi, k])
         return out
 
+    def _at(self, x: float) -> list[float]:
+        """One row of :meth:`at` for ``t[0] <= x <= t[-1]``: the arithmetic of ``np.interp``, without its overhead."""
+        j = int(np.searchsorted(self.t, x, side="right")) - 1
+        if j >= self._n - 1:
+            return self._v[self._n - 1].tolist()
+        x0, x1 = self._t[j:j + 2].tolist()
+        return [interp_between(x, x0, x1, f0, f1) for f0, f1 in zip(self._v[j].tolist(), self._v[j + 1].tolist())]
+
 
 AXES = ("down", "north", "east")
+_NAN4 = (math.nan, math.nan, math.nan, math.nan)
 
 
 def heading_frame(north: Array, east: Array, cos_psi: Array, sin_psi: Array) -> tuple[Array, Array]:
@@ -365,6 +417,13 @@ class MotionPoints:
         rt = self.realtime
         if rt is None:
             return np.isfinite(heave)
+        if t.size <= SMALL_BLOCK:                          # per epoch on floats
+            t_l = t.tolist()
+            used = [ti for ti, a in zip(t_l, a_down.tolist()) if math.isfinite(a)]
+            t_restart = used[-1] - rt.time_since_restart_s if used else self._t_restart
+            prev, self._t_restart, limit = self._t_restart, t_restart, rt.settling_time_s - 1e-6
+            return np.array([math.isfinite(x) and (ti - t_restart if ti >= t_restart else ti - prev) >= limit
+                             for ti, x in zip(t_l, heave.tolist())], dtype=bool)
         used = t[np.isfinite(a_down)]
         t_restart = float(used[-1]) - rt.time_since_restart_s if used.size else self._t_restart
         since = np.where(t >= t_restart, t - t_restart, t - self._t_restart)
@@ -381,35 +440,41 @@ class MotionPoints:
 
     def _surge_sway_ne(self, t: Array, a_n: Array, a_e: Array, psi_dot: Array) -> tuple[Array, Array, Array]:
         """North/east displacement per epoch (adaptive where designed) and the settled flag."""
-        n, ss = t.size, self.surge_sway
-        out, flags = np.full((n, 4), math.nan), np.zeros((n, 2), dtype=bool)
-        a_nl, a_el, rl = a_n.tolist(), a_e.tolist(), psi_dot.tolist()
-        for i, ti in enumerate(t.tolist()):
-            if self._t_prev is not None and ti > self._t_prev:
-                out[i] = ss.update_ne(a_nl[i], a_el[i], rl[i], ti - self._t_prev)
+        ss, rows, settled, turning = self.surge_sway, [], [], []
+        t_l = t.tolist()
+        for ti, a_ni, a_ei, ri in zip(t_l, a_n.tolist(), a_e.tolist(), psi_dot.tolist()):
+            ok = self._t_prev is not None and ti > self._t_prev
+            rows.append(ss.update_ne(a_ni, a_ei, ri, ti - self._t_prev) if ok else _NAN4)  # type: ignore[operator]
             self._t_prev = ti
-            flags[i] = ss.settled, ss.manoeuvring
-        if flags[:, 1].any():                               # a manoeuvre: measure the sea again
-            k = np.floor(t[flags[:, 1]] / self.delayed["north"].bin_s).astype(int)
+            settled.append(ss.settled)
+            turning.append(ss.manoeuvring)
+        if any(turning):                                    # a manoeuvre: measure the sea again
+            k = [math.floor(ti / self.delayed["north"].bin_s) for ti, m in zip(t_l, turning) if m]
             for ax in AXES[1:]:
-                self.auto[ax].restart(int(k[0]), self.delayed[ax].m)
-                self.auto[ax].restart(int(k[-1]), self.delayed[ax].m)
+                self.auto[ax].restart(k[0], self.delayed[ax].m)
+                self.auto[ax].restart(k[-1], self.delayed[ax].m)
+        out = np.array(rows, dtype=float).reshape(-1, 4)
         x_n, _, ok_n = self._adapt("north", t, a_n, out[:, 0], out[:, 2])
         x_e, _, ok_e = self._adapt("east", t, a_e, out[:, 1], out[:, 3])
-        return x_n, x_e, flags[:, 0] & ok_n & ok_e
+        return x_n, x_e, np.array(settled, dtype=bool) & ok_n & ok_e
 
 
 POINT_QUANTITIES = ("heave", "heave_rate", "surge", "sway", "delayed_heave", "delayed_heave_rate",
                     "vn", "ve", "vd", "lat", "lon", "h")
 
 
+def _point_arrays(mb: MotionBlock) -> tuple[Array, ...]:
+    """The (N, P) arrays of ``POINT_QUANTITIES``, in that order."""
+    return (mb.point_heave, mb.point_heave_rate, mb.point_surge, mb.point_sway, mb.point_delayed_heave,
+            mb.point_delayed_heave_rate, mb.point_vel_n[:, :, 0], mb.point_vel_n[:, :, 1],
+            mb.point_vel_n[:, :, 2], mb.point_lat, mb.point_lon, mb.point_h)
+
+
 def point_columns(mb: MotionBlock) -> dict[str, Array]:
     """Per point ``name`` the (N,) arrays ``POINT_QUANTITIES`` (rad for lat/lon), keyed ``name_quantity``."""
     out: dict[str, Array] = {}
+    arrays = _point_arrays(mb)
     for k, name in enumerate(mb.names):
-        arrays = (mb.point_heave, mb.point_heave_rate, mb.point_surge, mb.point_sway, mb.point_delayed_heave,
-                  mb.point_delayed_heave_rate, mb.point_vel_n[:, :, 0], mb.point_vel_n[:, :, 1],
-                  mb.point_vel_n[:, :, 2], mb.point_lat, mb.point_lon, mb.point_h)
         out.update({f"{name}_{q}": a[:, k] for q, a in zip(POINT_QUANTITIES, arrays)})
     return out
 
@@ -418,8 +483,8 @@ def snapshot_values(mb: MotionBlock | None) -> dict[str, object]:
     """The newest epoch of a block as the processor's ``Snapshot`` fields (empty for no epochs)."""
     if mb is None or mb.surge.size == 0:
         return {}
-    cols = point_columns(mb)
-    points = {name: {q: float(cols[f"{name}_{q}"][-1]) for q in POINT_QUANTITIES} for name in mb.names}
+    last = [a[-1].tolist() for a in _point_arrays(mb)]              # per quantity, P floats
+    points = {name: {q: float(v[k]) for q, v in zip(POINT_QUANTITIES, last)} for k, name in enumerate(mb.names)}
     return {"surge": float(mb.surge[-1]), "sway": float(mb.sway[-1]),
             "surge_sway_settled": bool(mb.surge_sway_settled[-1]), "heave_period_s": float(mb.heave_period[-1]),
             "delayed_t": float(mb.delayed_t[-1]), "delayed_heave": float(mb.delayed_heave[-1]),

@@ -230,10 +230,14 @@ class Mru:
         t = np.asarray(t, dtype=float).reshape(-1)
         n = t.size
         temp = np.full(n, math.nan) if temperature_c is None else np.asarray(temperature_c, dtype=float)
-        prev = self.t_prev if self.t_prev is not None else (t[0] - (t[1] - t[0] if n > 1 else 0.01))
-        dt = np.diff(np.concatenate([[prev], t]))
-        dt = np.where(dt > 0.0, dt, 1.0)     # bad intervals are rejected in _step; avoid /0 here
-        dth, dv = self.cfg.calibration.compensate_increments(dtheta_s, dv_s, dt, temp)
+        cal = self.cfg.calibration
+        if cal.increments_identity:          # eq. (2) is the identity: no intervals needed (the common case)
+            dth, dv = np.array(dtheta_s, dtype=float), np.array(dv_s, dtype=float)
+        else:
+            prev = self.t_prev if self.t_prev is not None else (t[0] - (t[1] - t[0] if n > 1 else 0.01))
+            dt = np.diff(np.concatenate([[prev], t]))
+            dt = np.where(dt > 0.0, dt, 1.0)     # bad intervals are rejected in _step; avoid /0 here
+            dth, dv = cal.compensate_increments(dtheta_s, dv_s, dt, temp)
         mag_b = None
         if mag_s is not None and self.cfg.use_magnetometer and math.isfinite(self.cfg.magnetic_variation_rad):
             mag_s = np.asarray(mag_s, dtype=float)

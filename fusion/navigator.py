@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import earth
+from .heave_delayed import SMALL_BLOCK
 from .types import CourseOverGround, GnssFix, GnssVelocity, SpeedLog
 
 Array = NDArray[np.float64]
@@ -165,6 +166,8 @@ class PositionTracker:
             v_dr = self.dead_reckoning_velocity(heading_now)
             if v_dr is not None and np.any(v_dr != self.vel_n):
                 self._set_velocity(float(t[0]), v_dr, from_gnss=False)
+        if n <= SMALL_BLOCK:
+            return self._propagate_small(t.tolist())
         lat, lon, h = self._position_at(t)
         ages = t - self.t_fix
         quality = np.where(ages <= self.gnss_timeout_s, self.quality_fix,
@@ -179,3 +182,25 @@ class PositionTracker:
             vel[bad] = math.nan
             sigma = np.where(bad, math.nan, sigma)
         return NavBlock(lat, lon, h, vel, quality.astype(int), sigma)
+
+    def _propagate_small(self, t: list[float]) -> NavBlock:
+        """:meth:`propagate` after the dead-reckoning switch, epoch by epoch: the same arithmetic on floats."""
+        t0, lat0, lon0, h0 = self.anchor  # type: ignore[misc]
+        rm, rn = (float(r) for r in earth.radii(lat0))
+        v0, v1, v2 = self.vel_n.tolist()
+        vel = (v0, v1, v2) if self.vel_known else (math.nan,) * 3
+        sig0 = self.sigma_fix if math.isfinite(self.sigma_fix) else 0.0
+        rows = []
+        for ti in t:
+            dt, age = ti - t0, ti - self.t_fix
+            if age <= self.gnss_timeout_s:
+                q, sigma = self.quality_fix, self.sigma_fix
+            elif age <= self.gnss_timeout_s + self.dr_limit_s:
+                q, sigma = QUALITY_DR, float(np.hypot(sig0, self.dr_growth * max(age - self.gnss_timeout_s, 0.0)))
+            else:
+                rows.append((math.nan,) * 7 + (QUALITY_NONE,))
+                continue
+            rows.append((lat0 + v0 * dt / (rm + h0), lon0 + v1 * dt / ((rn + h0) * math.cos(lat0)), h0 - v2 * dt,
+                         *vel, sigma, q))
+        a = np.array(rows, dtype=float).reshape(-1, 8)
+        return NavBlock(a[:, 0], a[:, 1], a[:, 2], a[:, 3:6], a[:, 7].astype(int), a[:, 6])
