@@ -66,12 +66,13 @@ def case_scenario(hs: float, tp: float, gamma: float, swell: tuple[float, float]
 
 
 def configs(scn: Scenario) -> dict[str, object]:
-    """The installer's configuration with the monitoring point: default (manual 18 s) and auto."""
+    """The installer's configuration with the monitoring point: manual (fixed 18 s period) and auto (the default)."""
     from seapath.config import MonitoringPointSection
 
     cfg = installation_config(scn)
     cfg = dataclasses.replace(cfg, monitoring_point=(MonitoringPointSection(POINT_NAME, POINT_B),))
-    return {"manual": cfg, "auto": dataclasses.replace(cfg, heave=dataclasses.replace(cfg.heave, auto=True))}
+    return {mode: dataclasses.replace(cfg, heave=dataclasses.replace(cfg.heave, auto=mode == "auto"))
+            for mode in ("manual", "auto")}
 
 
 def simulate(scn: Scenario, duration_s: float, cfgs: dict[str, object]) -> tuple[dict, TruthBlock, dict]:

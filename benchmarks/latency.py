@@ -30,6 +30,20 @@ from pathlib import Path
 
 RESULTS = Path(__file__).parent / "results"
 
+SINK = """
+import signal, socket, sys
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+s.bind(("127.0.0.1", int(sys.argv[1])))
+n = 0
+def done(*_):
+    print(n, flush=True)
+    sys.exit(0)
+signal.signal(signal.SIGTERM, done)
+while True:
+    s.recv(65536)
+    n += 1
+"""
+
 EMITTER = """
 import socket, sys
 from seapath.sources import SimulatorEmitter
@@ -73,20 +87,8 @@ def run(duration_s: float, scenario: str = "transit") -> dict:
     tmp = Path(tempfile.mkdtemp(prefix="seapath-latency-"))
     imu_port, nmea_port, out_port = (free_port(socket.SOCK_DGRAM) for _ in range(3))
     zenoh_port = free_port(socket.SOCK_STREAM)
-    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sink.bind(("127.0.0.1", out_port))
-    received = [0]
-
-    def drain() -> None:
-        sink.settimeout(0.5)
-        while True:
-            try:
-                received[0] += len(sink.recv(65536)) > 0
-            except socket.timeout:
-                continue
-            except OSError:
-                return
-    threading.Thread(target=drain, daemon=True).start()
+    # the bridge's receiver runs in its own process, as it would on the ship's network
+    sink = subprocess.Popen([sys.executable, "-c", SINK, str(out_port)], stdout=subprocess.PIPE, text=True)
     cfg = service_config(tmp, imu_port, nmea_port, out_port, zenoh_port, scenario)
     daemon = Daemon(cfg, duration_s=duration_s + 2.0, stdout=io.StringIO(), stderr=io.StringIO())
     thread = threading.Thread(target=daemon.run, name="daemon")
@@ -104,7 +106,8 @@ def run(duration_s: float, scenario: str = "transit") -> dict:
     finally:
         console.terminate()
         console.wait(timeout=10)
-        sink.close()
+        sink.terminate()
+        received = [int((sink.communicate(timeout=10)[0] or "0").split()[-1] or 0)]
     summary = daemon.latency.summary()
     smoother = daemon.health.get("states", {})
     zen = daemon.health.get("zenoh", {})
@@ -120,12 +123,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration", type=float, default=240.0, help="seconds of real time")
     p.add_argument("--scenario", default="transit")
     p.add_argument("--out", default=str(RESULTS / "latency.json"))
+    p.add_argument("--quick", action="store_true", help="a short smoke run (30.0 s)")
     args = p.parse_args(argv)
+    if args.quick:
+        args.duration = 30.0
     res = run(args.duration, args.scenario)
     rows = [("latency p50 [ms]", res["latency_ms_p50"], "-"), ("latency p99 [ms]", res["latency_ms_p99"], "<= 1"),
             ("latency max [ms]", res["latency_ms_max"], "-"), ("steps over 1 ms", res["latency_over_1ms"], "-"),
             ("output gap p50 [ms]", res["gap_ms_p50"], "5"), ("output gap max [ms]", res["gap_ms_max"], "<= 20"),
-            ("gaps over 20 ms", res["gaps_over_20ms"], "0")]
+            ("gaps over 20 ms", res["gaps_over_20ms"], "0"),
+            ("input gap max [ms]", res["input_gap_ms_max"], "-"), ("input gaps over 20 ms", res["input_gaps_over_20ms"], "-")]
     print(f"service latency, {res['scenario']}, {res['duration_s']:.0f} s, {res['samples']} steps, smoother "
           f"feedback {res['external_updates']}, zenoh {res['zenoh_published']}")
     print(f"{'quantity':24s} {'measured':>10s} {'target':>8s}")

@@ -137,7 +137,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scenario", default="dp")
     p.add_argument("--sample-s", type=float, default=30.0, help="wall seconds between samples")
     p.add_argument("--out", default=str(RESULTS / "soak.json"))
+    p.add_argument("--quick", action="store_true", help="a short smoke run (0.05 h)")
     args = p.parse_args(argv)
+    if args.quick:
+        args.hours = 0.05
     res = run(args.hours, args.scenario, args.sample_s)
     print(f"soak {args.scenario} {res['hours']:.1f} h simulated in {res['wall_s']:.0f} s ({res['speedup']:.0f}x)")
     print(f"  RSS daemon {res['rss_mb_start']:.0f} -> {res['rss_mb_end']:.0f} MB, smoother "

@@ -215,6 +215,9 @@ class SmootherSection:
     huber_k: float = _key(2.0, 0.5, 20.0, doc="Huber kernel threshold on the whitened error")
     gnss_position_correlation_s: float = _key(60.0, 0.0, 3600.0, doc="GNSS position error correlation time; "
                                               "fixes are de-weighted by sqrt(2 tau rate)")
+    result_wait_ms: float = _key(4.0, 0.0, 1000.0, doc="live: how long the loop waits for the smoother process's "
+                                 "answer after writing the telegrams (a later one is applied when it comes, "
+                                 "counted late_results; a recording then replays slightly differently)")
 
 
 @dataclass(frozen=True)

@@ -85,7 +85,19 @@ class LatencyStats:
         self.n_latency = self.n_gaps = 0
         self.max_latency_s = self.max_gap_s = 0.0
         self.over_1ms = self.gaps_over_20ms = 0
+        self.max_input_gap_s = 0.0            # the IMU's own gaps (between arrivals), for comparison
+        self.input_gaps_over_20ms = 0
         self._t_last_write: float | None = None
+        self._t_last_rx: float | None = None
+
+    def arrived(self, t_first: float, t_last: float) -> None:
+        """IMU chunks of a step arrived from ``t_first`` to ``t_last``."""
+        if self._t_last_rx is not None and math.isfinite(t_first):
+            gap = t_first - self._t_last_rx
+            self.max_input_gap_s = max(self.max_input_gap_s, gap)
+            self.input_gaps_over_20ms += gap > 0.020
+        if math.isfinite(t_last):
+            self._t_last_rx = t_last
 
     def wrote(self, now: float, t_rx: float) -> None:
         """Telegrams were written at ``now`` for a step whose oldest IMU chunk arrived at ``t_rx``."""
@@ -111,7 +123,8 @@ class LatencyStats:
         return {"samples": self.n_latency, "latency_ms_p50": pct(lat, 50), "latency_ms_p99": pct(lat, 99),
                 "latency_ms_max": self.max_latency_s * 1e3, "latency_over_1ms": self.over_1ms,
                 "gap_ms_p50": pct(gaps, 50), "gap_ms_max": self.max_gap_s * 1e3,
-                "gaps_over_20ms": self.gaps_over_20ms}
+                "gaps_over_20ms": self.gaps_over_20ms, "input_gap_ms_max": self.max_input_gap_s * 1e3,
+                "input_gaps_over_20ms": self.input_gaps_over_20ms}
 
 
 def build_health(cfg: config_mod.Config, clock: health_mod.Clock) -> SolutionHealth:
@@ -193,8 +206,11 @@ class Daemon:
         cfg = source.adjust_config(cfg)
         proc = Processor(cfg, calibration, smoother="process")     # gtsam holds the GIL: own process
         self._proc = proc
-        if proc.gnss is not None and not cfg.source.realtime:
-            proc.gnss.wait_s = 5.0        # not paced by the wall clock: keep the replay-identical schedule
+        if proc.gnss is not None:
+            # paced by the sensors (or the wall clock): a bounded wait that leaves the next sample its time;
+            # the simulator faster than real time: keep the replay-identical schedule
+            live = isinstance(source, LiveSource) or cfg.source.realtime
+            proc.gnss.wait_s = cfg.smoother.result_wait_ms / 1000.0 if live else 5.0
         # live: health on the host clock at each step's drain (recorded: a replay gets the same states);
         # the simulator (perhaps faster than real time): on sensor time
         clock = (lambda: source.t_step) if isinstance(source, LiveSource) else (lambda: proc.snapshot.t)
@@ -310,7 +326,7 @@ class _Loop:
         d = self.d
         switch = sys.getswitchinterval()
         if self.source.live:
-            sys.setswitchinterval(0.0005)  # other threads (zenoh, outputs) hand the GIL back within 0.5 ms
+            sys.setswitchinterval(0.0001)  # other threads (zenoh, outputs) hand the GIL back within 0.1 ms
         try:
             while not d.stop.is_set():
                 if self.step():
@@ -350,6 +366,9 @@ class _Loop:
             return
         if self.publisher.publish(s, bias) and self.source.live:
             self.d.latency.wrote(self.d.clock(), block.t_rx_imu if have_imu else math.nan)
+        if have_imu and isinstance(self.source, LiveSource):
+            imu_name = self.source.readers[self.source.pipeline.imu_index].name
+            self.d.latency.arrived(block.t_rx_imu, block.t_rx_last.get(imu_name, math.nan))
 
     def _record(self, sol: Any, s: Snapshot) -> None:
         d, now = self.d, time.monotonic()
