@@ -77,7 +77,7 @@ def sample(daemon, t_wall0: float) -> dict:
     return row
 
 
-def run(hours: float, scenario: str, sample_s: float) -> dict:
+def run(hours: float, scenario: str, sample_s: float, partial: Path | None = None) -> dict:
     import socket
     from seapath.daemon import Daemon
     tmp = Path(tempfile.mkdtemp(prefix="seapath-soak-"))
@@ -98,6 +98,8 @@ def run(hours: float, scenario: str, sample_s: float) -> dict:
             print(f"  {r['wall_s']:8.0f} s wall  {r['sim_h']:6.2f} h  rss {r['rss_mb']:.0f} MB  smoother "
                   f"{r.get('smoother_rss_mb', float('nan')):.0f} MB  queues {r.get('smoother_queue')}/"
                   f"{r.get('zenoh_queue')}", flush=True)
+            if partial is not None:               # a run cut short still leaves its samples
+                partial.write_text(json.dumps({"partial": True, "hours": hours, "samples": rows}, default=str))
     wall = time.monotonic() - t0
     return summarise(daemon, rows, hours, wall, tmp)
 
@@ -141,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.quick:
         args.hours = 0.05
-    res = run(args.hours, args.scenario, args.sample_s)
+    res = run(args.hours, args.scenario, args.sample_s, Path(args.out).with_suffix(".partial.json"))
     print(f"soak {args.scenario} {res['hours']:.1f} h simulated in {res['wall_s']:.0f} s ({res['speedup']:.0f}x)")
     print(f"  RSS daemon {res['rss_mb_start']:.0f} -> {res['rss_mb_end']:.0f} MB, smoother "
           f"{res['smoother_rss_mb_start']:.0f} -> {res['smoother_rss_mb_end']:.0f} MB")

@@ -224,6 +224,24 @@ def test_kill_9_leaves_a_recording_readable_to_the_last_second(live, tmp_path: P
     assert replayed[0].split(",") == header
 
 
+def test_sighup_reopens_the_log_file_after_logrotate_moved_it(live) -> None:
+    d = live()
+    log_file = d.logs / "seapath.log"
+    deadline = time.monotonic() + 10.0
+    while not (log_file.exists() and "effective configuration" in log_file.read_text(errors="replace")):
+        assert time.monotonic() < deadline, f"no {log_file}: {d.stderr()[-2000:]}"
+        time.sleep(0.1)
+    moved = d.logs / "seapath.log.1"
+    log_file.rename(moved)                       # what logrotate does, then its postrotate: reload
+    d.proc.send_signal(signal.SIGHUP)
+    deadline = time.monotonic() + 5.0
+    while not (log_file.exists() and "log files reopened" in log_file.read_text(errors="replace")):
+        assert d.alive(), d.stderr()[-2000:]
+        assert time.monotonic() < deadline, "the daemon did not reopen its log file after SIGHUP"
+        time.sleep(0.1)
+    assert d.alive() and "effective configuration" in moved.read_text(errors="replace")
+
+
 def test_sigterm_stops_within_2_s_with_complete_files(live) -> None:
     d = live()
     time.sleep(5.0)
