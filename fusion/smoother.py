@@ -316,7 +316,13 @@ class GnssSmoother:
         self.k, self.t_state = j, t_j
         self.times[j] = t_j
         self.counters["states"] += 1
-        est = self._estimate(j)
+        try:
+            est = self._estimate(j)
+        except RuntimeError as e:                       # P4: ISAM2 can find the system indeterminate here too
+            self.counters["smoother_errors"] += 1
+            self.last_error = f"{type(e).__name__}: {e}"
+            self._restart()
+            return []
         lat, lon, h = est.lat, est.lon, est.h
         self.pim = gtsam.PreintegratedImuMeasurements(self._params(lat, lon, h), self.bias)   # P7: latest bias
         out = [est]
