@@ -268,9 +268,21 @@ def percentile_text(d: dict) -> str:
             f"max {num(get(('max',)), '.1f')}{unit}")
 
 
+def service_latency(d: dict) -> list[list[str]]:
+    """benchmarks/latency.py's figures: sample arrival to telegram written, and the output gaps."""
+    if "latency_ms_p50" not in d:
+        return [[f"service latency, {label}", percentile_text(v), "latency"] for label, v in find_percentiles(d)]
+    lat = (f"p50 {num(d['latency_ms_p50'], '.2f')} ms, p99 {num(d['latency_ms_p99'], '.2f')} ms, "
+           f"max {num(d['latency_ms_max'], '.1f')} ms over {d.get('samples', '?')} steps "
+           f"({d.get('duration_s', '?')} s, {d.get('scenario', '')}; smoother and zenoh active)")
+    gaps = (f"max {num(d['gap_ms_max'], '.1f')} ms, {d.get('gaps_over_20ms', '?')} over 20 ms; the IMU input's own "
+            f"gaps: max {num(d.get('input_gap_ms_max'), '.1f')} ms, {d.get('input_gaps_over_20ms', '?')} over 20 ms")
+    return [["service latency, IMU sample arrival to telegram written", lat, "latency"],
+            ["output gaps at 200 Hz", gaps, "latency"]]
+
+
 def latency_perf(zenoh: dict | None, latency: dict | None) -> list[list[str]]:
-    rows = [[f"service latency, {label}", percentile_text(d), "latency"]
-            for label, d in find_percentiles(latency or {})]
+    rows = service_latency(latency) if latency else []
     if zenoh and "latency_ms" in zenoh:
         z, r = zenoh["latency_ms"], zenoh.get("rate_hz", {})
         rows.append(["zenoh, sample time to subscriber", f"{percentile_text({f'{k}_ms': v for k, v in z.items()})}; "

@@ -34,6 +34,7 @@ closes its files cleanly. SIGHUP reopens the log files (after logrotate).
 from __future__ import annotations
 
 import dataclasses
+import gc
 import logging
 import math
 import signal
@@ -303,6 +304,46 @@ class Daemon:
             return None
 
 
+class _Collector:
+    """The cyclic garbage collector between loop steps instead of inside them (live inputs).
+
+    An automatic collection starts wherever allocations pass a threshold, often in
+    the middle of a sample's processing (a full one took 19 ms here). Live, the
+    loop freezes what startup allocated (never scanned again), disables the
+    automatic collections, and after each step's telegrams collects the young
+    generation once it holds ``GEN0_LIMIT`` objects, the middle one every
+    ``GEN1_EVERY`` young collections and everything every ``FULL_S`` seconds.
+    """
+
+    GEN0_LIMIT = 2000
+    GEN1_EVERY = 10
+    FULL_S = 60.0
+
+    def __init__(self) -> None:
+        self._was_enabled = gc.isenabled()
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+        self._young = 0
+        self._t_full = time.monotonic()
+
+    def between_steps(self) -> None:
+        if gc.get_count()[0] < self.GEN0_LIMIT:
+            return
+        self._young += 1
+        now = time.monotonic()
+        if now - self._t_full >= self.FULL_S:
+            self._t_full = now
+            gc.collect(2)
+        else:
+            gc.collect(1 if self._young % self.GEN1_EVERY == 0 else 0)
+
+    def close(self) -> None:
+        gc.unfreeze()
+        if self._was_enabled:
+            gc.enable()
+
+
 class _Loop:
     """The daemon's loop steps (module doc); one instance per :meth:`Daemon.run`."""
 
@@ -325,14 +366,19 @@ class _Loop:
     def run(self) -> None:
         d = self.d
         switch = sys.getswitchinterval()
+        collector = _Collector() if self.source.live else None
         if self.source.live:
             sys.setswitchinterval(0.0001)  # other threads (zenoh, outputs) hand the GIL back within 0.1 ms
         try:
             while not d.stop.is_set():
                 if self.step():
                     break
+                if collector is not None:
+                    collector.between_steps()
         finally:
             sys.setswitchinterval(switch)
+            if collector is not None:
+                collector.close()
 
     def step(self) -> bool:
         """One loop step; True when ``--duration`` is reached."""
