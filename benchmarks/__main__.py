@@ -363,6 +363,27 @@ def write_summary(results: Path, title: str = "Benchmark summary") -> str:
     return text
 
 
+README = HERE.parent / "README.md"
+README_MARKERS = ("<!-- SUMMARY -->", "<!-- /SUMMARY -->")
+
+
+def update_readme(summary: str, readme: Path = README) -> bool:
+    """Put ``summary`` between the README's SUMMARY markers (headings two levels down); False without them."""
+    if not readme.exists():
+        return False
+    text = readme.read_text(encoding="utf-8")
+    start, end = README_MARKERS
+    if start not in text or end not in text:
+        return False
+    body = [ln for ln in summary.splitlines() if not ln.startswith("# ")]
+    body = [("##" + ln) if ln.startswith("## ") else ln for ln in body]
+    block = (f"{start}\n### Summary (`benchmarks/results/SUMMARY.md`, as produced by `python -m benchmarks`)\n"
+             + "\n".join(body).rstrip() + f"\n\n{end}")
+    head, rest = text.split(start, 1)
+    readme.write_text(head + block + rest.split(end, 1)[1], encoding="utf-8")
+    return True
+
+
 def parse_only(text: str) -> list[str]:
     names = [n.strip() for n in text.split(",") if n.strip()]
     bad = [n for n in names if n not in MODULES]
@@ -389,8 +410,11 @@ def main(argv: list[str] | None = None) -> int:
             print(f"not found, skipped: {', '.join(f'benchmarks/{n}.py' for n in missing)}", file=sys.stderr)
         runs = run_suite(names, a.quick, results)
     title = "Benchmark summary (quick smoke run, not the reference figures)" if a.quick else "Benchmark summary"
-    print(write_summary(results, title))
+    summary = write_summary(results, title)
+    print(summary)
     print(f"wrote {results / 'SUMMARY.md'}")
+    if not a.quick and a.results is None and update_readme(summary):
+        print(f"updated the summary in {README}")
     failed = [r.name for r in runs if r.returncode != 0]
     if failed:
         print(f"failed: {', '.join(failed)}", file=sys.stderr)

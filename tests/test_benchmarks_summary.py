@@ -116,3 +116,14 @@ def test_quick_flags_are_short():
     assert suite.module_args("mru", quick=False) == []
     assert "--seeds" in suite.module_args("mru", quick=True)
     assert suite.module_args("fuzz_decoders", quick=True) == ["--count", "20000"]
+
+
+def test_the_readme_block_between_the_markers_is_replaced(tmp_path) -> None:
+    from benchmarks.__main__ import update_readme
+    readme = tmp_path / "README.md"
+    readme.write_text("# x\n\nbefore\n<!-- SUMMARY -->\nold table\n<!-- /SUMMARY -->\nafter\n")
+    assert update_readme("# Benchmark summary\n\n## Accuracy\n\n| a |\n|---|\n| 1 |\n", readme)
+    text = readme.read_text()
+    assert "old table" not in text and "#### Accuracy" in text and "| 1 |" in text
+    assert text.startswith("# x\n\nbefore\n<!-- SUMMARY -->\n### Summary") and text.endswith("<!-- /SUMMARY -->\nafter\n")
+    assert not update_readme("# t\n", tmp_path / "none.md")
