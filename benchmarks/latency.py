@@ -6,7 +6,9 @@ The daemon runs in this process as on a vessel: a raw-IMU-frame input and a
 GNSS NMEA input on UDP (loopback), fed at real time (200 Hz IMU, 5 Hz GNSS) by
 the simulator in another process; the GNSS smoother in its own process; zenoh
 publishing (peer on 127.0.0.1, scouting off) with a ``seapath console``
-subscribed from a third process; an output port at 200 Hz ($PSXN,23 and
+subscribed from a third process (the emitter, the console and the UDP receiver
+stand for other machines: they run at nice 10 so that they take the CPU only
+when the daemon does not need it); an output port at 200 Hz ($PSXN,23 and
 $PSXN,20, with GGA/HDT/ZDA at 1 Hz) on UDP to loopback. The daemon measures,
 per loop step, the host time from the arrival of the step's oldest IMU chunk
 (the reader thread's receive stamp) to the return of the port writes, and the
@@ -29,6 +31,7 @@ import time
 from pathlib import Path
 
 RESULTS = Path(__file__).parent / "results"
+OTHER_MACHINES_NICE = 10     # emitter (the sensors), console and UDP receiver (bridge clients)
 
 SINK = """
 import signal, socket, sys
@@ -88,16 +91,20 @@ def run(duration_s: float, scenario: str = "transit") -> dict:
     imu_port, nmea_port, out_port = (free_port(socket.SOCK_DGRAM) for _ in range(3))
     zenoh_port = free_port(socket.SOCK_STREAM)
     # the bridge's receiver runs in its own process, as it would on the ship's network
-    sink = subprocess.Popen([sys.executable, "-c", SINK, str(out_port)], stdout=subprocess.PIPE, text=True)
+    sink = subprocess.Popen(["nice", "-n", str(OTHER_MACHINES_NICE), sys.executable, "-c", SINK, str(out_port)],
+                            stdout=subprocess.PIPE, text=True)
     cfg = service_config(tmp, imu_port, nmea_port, out_port, zenoh_port, scenario)
     daemon = Daemon(cfg, duration_s=duration_s + 2.0, stdout=io.StringIO(), stderr=io.StringIO())
     thread = threading.Thread(target=daemon.run, name="daemon")
     thread.start()
     time.sleep(1.0)
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    emitter = subprocess.Popen([sys.executable, "-c", EMITTER, str(imu_port), str(nmea_port), str(duration_s),
+    # the simulator stands for the sensors and the console for a client on the bridge: on a vessel they
+    # are other machines, here they share the 2 cores, so they run at a lower CPU priority
+    nice = ["nice", "-n", str(OTHER_MACHINES_NICE)]
+    emitter = subprocess.Popen([*nice, sys.executable, "-c", EMITTER, str(imu_port), str(nmea_port), str(duration_s),
                                 scenario], env=env)
-    console = subprocess.Popen([sys.executable, "-m", "seapath", "console", "--connect",
+    console = subprocess.Popen([*nice, sys.executable, "-m", "seapath", "console", "--connect",
                                 f"tcp/127.0.0.1:{zenoh_port}"], stdout=subprocess.DEVNULL,
                                stderr=subprocess.DEVNULL, env=env)
     try:
@@ -114,6 +121,9 @@ def run(duration_s: float, scenario: str = "transit") -> dict:
     return {"scenario": scenario, "duration_s": duration_s, **summary, "udp_datagrams_received": received[0],
             "final_health": {k: v.get("state") for k, v in smoother.items()},
             "zenoh_published": {k: v for k, v in zen.items() if isinstance(v, (int, float))},
+            "smoother": {k: daemon.health.get("smoother", {}).get(k) for k in
+                         ("updates", "update_ms_median", "update_ms_p99", "late_results", "dropped_inputs",
+                          "smoother_feedback")},
             "smoother_active": bool(daemon.snapshot is not None and daemon.snapshot.counters.get("external_updates")),
             "external_updates": (daemon.snapshot.counters.get("external_updates", 0) if daemon.snapshot else 0)}
 
@@ -134,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
             ("gaps over 20 ms", res["gaps_over_20ms"], "0"),
             ("input gap max [ms]", res["input_gap_ms_max"], "-"), ("input gaps over 20 ms", res["input_gaps_over_20ms"], "-")]
     print(f"service latency, {res['scenario']}, {res['duration_s']:.0f} s, {res['samples']} steps, smoother "
-          f"feedback {res['external_updates']}, zenoh {res['zenoh_published']}")
+          f"feedback {res['external_updates']}, smoother {res['smoother']}, zenoh {res['zenoh_published']}")
     print(f"{'quantity':24s} {'measured':>10s} {'target':>8s}")
     for name, v, target in rows:
         print(f"{name:24s} {v:10.3f} {target:>8s}" if isinstance(v, float) else f"{name:24s} {v:10d} {target:>8s}")

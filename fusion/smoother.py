@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import gtsam
@@ -46,6 +47,7 @@ from .types import GnssFix, GnssVelocity, Heading
 
 Array = NDArray[np.float64]
 DEG = math.pi / 180.0
+UPDATE_TIMES_KEPT = 20000      # update durations kept for the percentiles (a day at 5 Hz would be 432 000)
 
 
 @dataclass(frozen=True)
@@ -126,7 +128,9 @@ class GnssSmoother:
         self.nav: gtsam.NavState | None = None
         self.pending: _Epoch | None = None
         self.times: dict[int, float] = {}
-        self.update_ms: list[float] = []
+        self.update_ms: deque[float] = deque(maxlen=UPDATE_TIMES_KEPT)   # the latest, for the percentiles
+        self.n_updates = 0
+        self.max_update_ms = 0.0
         self.last_fix_t = -math.inf
         self.counters = {"fixes": 0, "fixes_rejected": 0, "velocities": 0, "velocities_rejected": 0,
                          "headings": 0, "headings_rejected": 0, "states": 0, "coast_states": 0,
@@ -448,7 +452,10 @@ class GnssSmoother:
             self.last_error = f"{type(e).__name__}: {e}"
             return False
         finally:
-            self.update_ms.append((time.perf_counter() - t0) * 1e3)
+            ms = (time.perf_counter() - t0) * 1e3
+            self.update_ms.append(ms)
+            self.n_updates += 1
+            self.max_update_ms = max(self.max_update_ms, ms)
         return True
 
     # ------------------------------------------------------------------ outputs
@@ -505,6 +512,7 @@ class GnssSmoother:
 
     def stats(self) -> dict[str, float]:
         u = np.array(self.update_ms) if self.update_ms else np.array([math.nan])
-        return {"updates": float(len(self.update_ms)), "update_ms_median": float(np.median(u)),
-                "update_ms_p99": float(np.percentile(u, 99)), "update_ms_max": float(np.max(u)),
+        return {"updates": float(self.n_updates), "update_ms_median": float(np.median(u)),
+                "update_ms_p99": float(np.percentile(u, 99)),
+                "update_ms_max": self.max_update_ms if self.n_updates else math.nan,
                 **{k: float(v) for k, v in self.counters.items()}}
