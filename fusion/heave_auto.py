@@ -160,12 +160,16 @@ class AutoHeave:
     ``period_s`` is NaN and :meth:`update` returns the fallback until the first design.
     """
 
-    def __init__(self, damping: float, accel_psd: float, bin_s: float = 0.1, tilt_sigma_rad: float = 0.0) -> None:
+    def __init__(self, damping: float, accel_psd: float, bin_s: float = 0.1, tilt_sigma_rad: float = 0.0,
+                 design_phase_s: float = 0.0) -> None:
         if not (0.0 < accel_psd < math.inf and 0.0 < bin_s <= 0.25):
             raise ValueError(f"AutoHeave: expected accel_psd > 0 and 0 < bin_s <= 0.25, found {accel_psd!r}, {bin_s!r}")
         self.damping, self.accel_psd, self.bin_s = float(damping), float(accel_psd), float(bin_s)
         self.tilt_sigma_rad = float(tilt_sigma_rad)
         self.fs = 1.0 / (bin_s * AUTO_DECIMATION)
+        # designs of several axes on one data stream would all fall on the same bin (each some 10 ms of
+        # numpy): an axis's phase moves its first design, and so its schedule, that much later
+        self._phase = int(round(design_phase_s * self.fs))
         self.periods = np.arange(AUTO_PERIODS_S[0], AUTO_PERIODS_S[1] + 1e-9, AUTO_PERIODS_S[2])
         omega_c = 2.0 * math.pi / (cutoff_ratio(self.damping) * self.periods)
         self.noise_var = self.accel_psd / (2.0 * math.pi) * noise_factor(self.damping) / omega_c**3
@@ -183,6 +187,7 @@ class AutoHeave:
     def _reset_spectrum(self, ignore_until_k: int) -> None:
         self._buf, self._pending = np.zeros(0), np.zeros(0)
         self._since_design = 0
+        self._full_for = 0                    # spectrum samples since the window was first full (before a design)
         self.designs = 0
         self._ignore_until_k = ignore_until_k
 
@@ -224,7 +229,10 @@ class AutoHeave:
         for i, sample in enumerate(samples.tolist()):
             self._buf = np.append(self._buf[-int(AUTO_WINDOW_S * self.fs) + 1:], sample)
             self._since_design += 1
-            first = self.designs == 0 and np.isfinite(self._buf[-self._seg:]).sum() == self._seg
+            if self.designs == 0:
+                full = np.isfinite(self._buf[-self._seg:]).sum() == self._seg
+                self._full_for = self._full_for + 1 if full else 0
+            first = self.designs == 0 and self._full_for > self._phase
             if first or self._since_design >= AUTO_UPDATE_S * self.fs:
                 self._since_design = 0
                 k_sample = k_last - AUTO_DECIMATION * (samples.size - 1 - i)

@@ -326,6 +326,7 @@ class _History:
 
 
 AXES = ("down", "north", "east")
+DESIGN_PHASE_S = {"down": 0.0, "north": 20.0, "east": 40.0}
 _NAN4 = (math.nan, math.nan, math.nan, math.nan)
 
 
@@ -358,7 +359,9 @@ class MotionPoints:
         self.delayed = {ax: DelayedHeave(cfg.delay_s) for ax in AXES}
         self.divergence = DivergenceMonitor(cfg.divergence_limit_m)
         psd = 2.0 * cfg.accel_vrw_mps_sqrt_s**2
-        self.auto = {ax: AutoHeave(cfg.damping, psd, self.delayed[ax].bin_s, TILT_SIGMA_RAD) for ax in AXES[1:]}
+        # north and east design 20 s and 40 s after the heave (down): one design per step, not three
+        self.auto = {ax: AutoHeave(cfg.damping, psd, self.delayed[ax].bin_s, TILT_SIGMA_RAD,
+                                   design_phase_s=DESIGN_PHASE_S[ax]) for ax in AXES[1:]}
         if cfg.auto and realtime is not None:
             self.auto["down"] = AutoHeave(cfg.damping, psd, self.delayed["down"].bin_s)
             realtime.set_period(realtime.period_s)         # fixed: stops its internal auto estimate

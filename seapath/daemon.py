@@ -312,12 +312,13 @@ class _Collector:
     loop freezes what startup allocated (never scanned again), disables the
     automatic collections, and after each step's telegrams collects the young
     generation once it holds ``GEN0_LIMIT`` objects, the middle one every
-    ``GEN1_EVERY`` young collections and everything every ``FULL_S`` seconds.
+    ``GEN1_EVERY`` young collections and everything every ``FULL_S`` seconds (a full
+    collection of what piled up since startup takes some 10 ms, so rarely).
     """
 
     GEN0_LIMIT = 2000
     GEN1_EVERY = 10
-    FULL_S = 60.0
+    FULL_S = 600.0
 
     def __init__(self) -> None:
         self._was_enabled = gc.isenabled()
