@@ -320,6 +320,14 @@ def _tuple(where: str, value: Any, f: dataclasses.Field, meta: dict) -> tuple:
     return tuple(value)
 
 
+def _array_label(name: str, index: int, table: Any) -> str:
+    """``input #2 "gnss"``: which of several ``[[input]]``/``[[output]]`` tables an error is in."""
+    label = f"{name} #{index + 1}"
+    if isinstance(table, dict) and isinstance(table.get("name"), str) and table["name"]:
+        label += f' "{table["name"]}"'
+    return label
+
+
 def _section(name: str, table: Any, cls: type) -> Any:
     if not isinstance(table, dict):
         raise ConfigError(f"[{name}]: expected a table, found {table!r}")
@@ -341,7 +349,8 @@ def from_dict(data: dict, path: str = "") -> Config:
             raise ConfigError(f"[{name}]: unknown section (known: {', '.join(_SECTIONS)})")
         if name in _ARRAYS:
             tables = table if isinstance(table, list) else [table]
-            sections[name] = tuple(_section(name, t, _SECTION_TYPES[name]) for t in tables)
+            sections[name] = tuple(_section(_array_label(name, i, t), t, _SECTION_TYPES[name])
+                                   for i, t in enumerate(tables))
         elif name == "monitoring_point":
             sections[name] = _monitoring_points(table)
         else:

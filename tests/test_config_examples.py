@@ -60,10 +60,13 @@ def test_vessel_example_is_the_installation_it_describes() -> None:
 # (file text, words the error must contain): each a section and its key
 BAD = {
     "negative baud": ('[[input]]\nkind = "serial"\nrole = "gnss"\npath = "/dev/ttyS1"\nbaud = -9600\n',
-                      "[input] baud: expected a value in [50, 4000000], found -9600"),
+                      "[input #1] baud: expected a value in [50, 4000000], found -9600"),
     "string for an integer": ('[[input]]\nkind = "serial"\nrole = "gnss"\nbaud = "38400"\n',
-                              "[input] baud: expected an integer, found '38400'"),
+                              "[input #1] baud: expected an integer, found '38400'"),
     "string for a number": ('[mru]\nlevel_time_s = "ten"\n', "[mru] level_time_s: expected a number"),
+    "second of several inputs, by name": ('[[input]]\nkind = "udp"\nrole = "imu"\nport = 5001\n[[input]]\n'
+                                          'name = "gyro"\nkind = "serial"\nrole = "heading"\nbaud = 0\n',
+                                          '[input #2 "gyro"] baud: expected a value in'),
     "unknown key": ('[log]\nrotate = true\n', "[log] rotate: unknown key"),
     "unknown section": ('[logging]\nlevel = "INFO"\n', "[logging]: unknown section"),
     "infinity": ('[aiding]\nmagnetic_variation_deg = inf\n',
@@ -73,7 +76,7 @@ BAD = {
     "lever arm of two numbers": ('[vessel]\nlever_arm_imu_to_cg_m = [1.0, 2.0]\n',
                                  "[vessel] lever_arm_imu_to_cg_m: expected a list of 3 numbers"),
     "unknown choice": ('[[output]]\nkind = "udp"\ninvalid_data = "zero"\n',
-                       "[output] invalid_data: expected one of flag, omit"),
+                       "[output #1] invalid_data: expected one of flag, omit"),
     "log size negative": ('[log]\nfile_max_bytes = -1\n', "[log] file_max_bytes: expected a value in"),
     "log backups as float": ('[log]\nfile_backups = 2.5\n', "[log] file_backups: expected an integer"),
 }
