@@ -48,7 +48,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from . import calfile, config as config_mod, health as health_mod
-from .health import SensorHealth, SensorRule, SolutionHealth
+from .health import SolutionHealth
 from .io.nmea_in import NmeaDecoder, NmeaGnssAssembler
 from .outputs import Publisher, check_section
 from .processor import Processor, Snapshot, SolutionBlock
