@@ -30,6 +30,10 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
+
+from seapath.daemon import StepProbe
+
 RESULTS = Path(__file__).parent / "results"
 OTHER_MACHINES_NICE = 10     # emitter (the sensors), console and UDP receiver (bridge clients)
 
@@ -84,6 +88,39 @@ def service_config(tmp: Path, imu_port: int, nmea_port: int, out_port: int, zeno
     })
 
 
+def late_steps(rows: np.ndarray, limit_s: float = 1e-3) -> dict:
+    """Where the steps whose telegrams came later than ``limit_s`` after the sample lost their time.
+
+    A step's latency (written - rx) is split into: the previous step still busy after the
+    sample arrived (its settle, record, garbage collection phases), the wake-up
+    (scheduling, the GIL), decoding, the processor and the telegram writes. Returns the
+    p50/p99 of each phase over all steps and, over the late steps, the mean of each part
+    and how many steps each part dominated.
+    """
+    rx, wake, dec, push, wrote, settled, rec, coll = rows.T
+    ok = np.isfinite(rx) & np.isfinite(wrote)
+    prev = np.vstack([np.full((1, rows.shape[1]), np.nan), rows[:-1]])
+    p_wrote, p_settled, p_rec, p_coll = prev[:, 4], prev[:, 5], prev[:, 6], prev[:, 7]
+    busy = lambda a, b: np.clip(np.nan_to_num(b - np.maximum(a, rx)), 0.0, None)
+    parts = {"prev_publish": busy(np.full_like(rx, -np.inf), p_wrote), "prev_settle": busy(p_wrote, p_settled),
+             "prev_record": busy(p_settled, p_rec), "prev_gc": busy(p_rec, p_coll),
+             "wake": wake - np.fmax(rx, np.nan_to_num(p_coll, nan=-np.inf)), "decode": dec - wake,
+             "push": push - dec, "write": wrote - push}
+    lat = wrote - rx
+    late = ok & (lat > limit_s)
+    pct = lambda a, q: float(np.nanpercentile(a[ok], q) * 1e3) if ok.any() else float("nan")
+    out = {"steps": int(ok.sum()), "late": int(late.sum()),
+           "phase_ms": {k: {"p50": pct(v, 50), "p99": pct(v, 99)} for k, v in parts.items()},
+           "phase_ms_own": {k: {"p50": pct(v, 50), "p99": pct(v, 99)} for k, v in
+                            (("settle", settled - wrote), ("record", rec - settled), ("gc", coll - rec))}}
+    if late.any():
+        stack = np.vstack([np.clip(parts[k][late], 0.0, None) for k in parts])
+        out["late_mean_ms"] = {k: float(stack[i].mean() * 1e3) for i, k in enumerate(parts)}
+        dom = np.argmax(stack, axis=0)
+        out["late_dominated_by"] = {k: int((dom == i).sum()) for i, k in enumerate(parts)}
+    return out
+
+
 def run(duration_s: float, scenario: str = "transit") -> dict:
     import tempfile
     from seapath.daemon import Daemon
@@ -95,6 +132,7 @@ def run(duration_s: float, scenario: str = "transit") -> dict:
                             stdout=subprocess.PIPE, text=True)
     cfg = service_config(tmp, imu_port, nmea_port, out_port, zenoh_port, scenario)
     daemon = Daemon(cfg, duration_s=duration_s + 2.0, stdout=io.StringIO(), stderr=io.StringIO())
+    daemon.probe = StepProbe()
     thread = threading.Thread(target=daemon.run, name="daemon")
     thread.start()
     time.sleep(1.0)
@@ -116,6 +154,7 @@ def run(duration_s: float, scenario: str = "transit") -> dict:
         sink.terminate()
         received = [int((sink.communicate(timeout=10)[0] or "0").split()[-1] or 0)]
     summary = daemon.latency.summary()
+    summary["late_steps"] = late_steps(daemon.probe.rows())
     smoother = daemon.health.get("states", {})
     zen = daemon.health.get("zenoh", {})
     return {"scenario": scenario, "duration_s": duration_s, **summary, "udp_datagrams_received": received[0],
@@ -150,6 +189,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name:24s} {v:10.3f} {target:>8s}" if isinstance(v, float) else f"{name:24s} {v:10d} {target:>8s}")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(res, indent=2, default=str) + "\n")
+    ls = res["late_steps"]
+    print(f"late steps (> 1 ms): {ls['late']} of {ls['steps']}; mean ms per part: "
+          + ", ".join(f"{k} {v:.3f}" for k, v in ls.get("late_mean_ms", {}).items()))
+    print("  dominated by: " + ", ".join(f"{k} {v}" for k, v in ls.get("late_dominated_by", {}).items()))
+    print("  phase p50/p99 ms: " + ", ".join(f"{k} {v['p50']:.3f}/{v['p99']:.3f}" for k, v in
+                                           {**ls["phase_ms"], **ls["phase_ms_own"]}.items()))
     print(f"wrote {args.out}")
     return 0
 

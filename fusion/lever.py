@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -368,6 +369,9 @@ class MotionPoints:
         self._history = _History(3 + 2 * len(self.names), cfg.delay_s + 5.0)
         self._t_prev: float | None = None
         self._t_restart = -math.inf                         # data time of the heave filter's last restart
+        self._delayed_down: Any = None                      # update_heave's results, for update_rest
+        self._settled: Any = None
+        self._heave_out: Any = None
 
     @property
     def auto_period_s(self) -> float:
@@ -384,11 +388,28 @@ class MotionPoints:
         here); in auto mode the block's ``heave``/``heave_rate`` become the adaptive
         estimate once designed.
         """
+        heave, heave_rate, _ = self.update_heave(t, a_down, heave, heave_rate)
+        return self.update_rest(t, roll, pitch, heading, rate_b, f_n, lat, lon, h, vel_n)
+
+    def update_heave(self, t: Array, a_down: Array, heave: Array, heave_rate: Array) -> tuple[Array, Array, Array]:
+        """The first part of :meth:`update`: the heave at the IMU (adaptive once designed) and its rate.
+
+        Telegrams need only this; the daemon writes them before :meth:`update_rest`
+        does the remaining work of the block (surge/sway, delayed heave, points).
+        Returns ``(heave, heave_rate, adaptive)``.
+        """
+        self._delayed_down = self.delayed["down"].update(t, a_down)
+        self._settled = self._heave_settled(t, a_down, heave)
+        self._heave_out = self._adapt("down", t, a_down, heave, heave_rate)
+        return self._heave_out
+
+    def update_rest(self, t: Array, roll: Array, pitch: Array, heading: Array, rate_b: Array, f_n: Array,
+                    lat: Array, lon: Array, h: Array, vel_n: Array) -> MotionBlock:
+        """The rest of :meth:`update` for the block given to :meth:`update_heave` just before."""
         n, ok = t.size, np.isfinite(roll)
-        acc = {"down": a_down, "north": np.where(ok, f_n[:, 0], math.nan), "east": np.where(ok, f_n[:, 1], math.nan)}
-        delayed = {ax: self.delayed[ax].update(t, acc[ax]) for ax in AXES}
-        settled = self._heave_settled(t, a_down, heave)
-        heave, heave_rate, adaptive = self._adapt("down", t, a_down, heave, heave_rate)
+        acc = {"north": np.where(ok, f_n[:, 0], math.nan), "east": np.where(ok, f_n[:, 1], math.nan)}
+        delayed = {"down": self._delayed_down, **{ax: self.delayed[ax].update(t, acc[ax]) for ax in AXES[1:]}}
+        settled, (heave, heave_rate, adaptive) = self._settled, self._heave_out
         x_n, x_e, ss_settled = self._surge_sway_ne(t, acc["north"], acc["east"], yaw_rate(roll, pitch, rate_b))
         cos_psi, sin_psi = np.cos(heading), np.sin(heading)
         surge, sway = heading_frame(x_n, x_e, cos_psi, sin_psi)

@@ -70,7 +70,7 @@ class InputReader:
         self.last_error = ""
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"input-{name}", daemon=True)
-        self.wakeup: threading.Event | None = None     # set after each queued chunk (the daemon waits on it)
+        self.wakeup: Any = None     # anything with set(), called after each queued chunk (the daemon waits on it)
 
     # ---------------------------------------------------------------- consumer side
     def start(self) -> None:

@@ -218,6 +218,9 @@ class SmootherSection:
     result_wait_ms: float = _key(4.0, 0.0, 1000.0, doc="live: how long the loop waits for the smoother process's "
                                  "answer after writing the telegrams (a later one is applied when it comes, "
                                  "counted late_results; a recording then replays slightly differently)")
+    result_wait_yields: bool = _key(True, doc="live: the next IMU sample ends that wait early, so that it never "
+                                    "waits behind the smoother; false: always wait up to result_wait_ms (with a "
+                                    "long wait a recording replays to the same bytes)")
 
 
 @dataclass(frozen=True)

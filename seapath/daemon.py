@@ -128,6 +128,36 @@ class LatencyStats:
                 "input_gaps_over_20ms": self.input_gaps_over_20ms}
 
 
+class StepProbe:
+    """Host times of the phases of each live loop step, to find where a late telegram lost its time.
+
+    Off unless :attr:`Daemon.probe` is set (the latency benchmark sets it). Per step:
+    the IMU chunk's arrival, the end of the wait, decoded, pushed, telegrams written,
+    settled (smoother answer), recorded, and the end of the garbage collection after it.
+    """
+
+    PHASES = ("rx", "wake", "decoded", "pushed", "written", "settled", "recorded", "collected")
+
+    def __init__(self, keep: int = 1 << 16) -> None:
+        self.t = np.full((keep, len(self.PHASES)), math.nan)
+        self.n = 0
+
+    def mark(self, phase: int, now: float | None = None) -> None:
+        self.t[self.n % self.t.shape[0], phase] = time.monotonic() if now is None else now
+
+    def next(self) -> None:
+        self.n += 1
+        self.t[self.n % self.t.shape[0]] = math.nan
+
+    def rows(self) -> np.ndarray:
+        """The completed steps, oldest first (K, phases)."""
+        k = self.t.shape[0]
+        if self.n <= k:
+            return self.t[:self.n].copy()
+        i = self.n % k
+        return np.concatenate([self.t[i + 1:], self.t[:i]])
+
+
 def build_health(cfg: config_mod.Config, clock: health_mod.Clock) -> SolutionHealth:
     """The sensors' state machines: one per ``[[input]]`` (by name), or the simulator's four."""
     if not cfg.input:
@@ -174,6 +204,7 @@ class Daemon:
         self.health: dict = {}
         self.snapshot: Snapshot | None = None       # the last solution epoch, after run()
         self.latency = LatencyStats()
+        self.probe: StepProbe | None = None       # phase times of each live step (benchmarks.latency)
         self.states: SolutionHealth | None = None   # the health state machines, after start
         self.log_files: Any = None                  # seapath.logsetup.LogFiles: reopened on SIGHUP
         self.reopen = threading.Event()             # set by SIGHUP; the loop reopens the log files
@@ -207,6 +238,9 @@ class Daemon:
         cfg = source.adjust_config(cfg)
         proc = Processor(cfg, calibration, smoother="process")     # gtsam holds the GIL: own process
         self._proc = proc
+        proc.defer_motion = source.live    # surge/sway, delayed heave, points: after the telegrams
+        if proc.gnss is not None and isinstance(source, LiveSource) and cfg.smoother.result_wait_yields:
+            proc.gnss.link.interrupt = source.imu_ready     # a new sample ends the wait for the smoother
         if proc.gnss is not None:
             # paced by the sensors (or the wall clock): a bounded wait that leaves the next sample its time;
             # the simulator faster than real time: keep the replay-identical schedule
@@ -376,6 +410,9 @@ class _Loop:
                     break
                 if collector is not None:
                     collector.between_steps()
+                if d.probe is not None:
+                    d.probe.mark(7)
+                    d.probe.next()
         finally:
             sys.setswitchinterval(switch)
             if collector is not None:
@@ -383,25 +420,33 @@ class _Loop:
 
     def step(self) -> bool:
         """One loop step; True when ``--duration`` is reached."""
-        d, source, proc = self.d, self.source, self.proc
+        d, source, proc, probe = self.d, self.source, self.proc, self.d.probe
         if source.live:
             source.wait(WATCHDOG_S)
+        mark = probe.mark if probe is not None else (lambda phase, now=None: None)
+        mark(1)
         block = source.next_block()
         events = list(block.records)
         for t, text in block.lines:
             events.extend(self.assembler.feed(self.decoder.decode(text, t)))
         d.feed_health(source, proc, block, events)
+        mark(0, block.t_rx_imu)
+        mark(2)
         sol = self.stepper.push(block.imu, events)
+        mark(3)
         s = proc.snapshot
         have_imu = block.imu is not None and block.imu.t.size > 0
         if have_imu:
             self.t0 = float(block.imu.t[0]) if self.t0 is None else self.t0
             self._wall_last_imu = time.monotonic()
         self._publish(s, block, have_imu)
-        proc.settle()                     # the smoother's answer, after the telegrams are out
+        mark(4)
+        proc.settle()                     # the rest of the block and the smoother's answer, after the telegrams
+        mark(5)
         if sol is not None:
             sol.health = [s.health] * sol.t.size
         self._record(sol, s)
+        mark(6)
         return self._pace(s)
 
     def _publish(self, s: Snapshot, block: SourceBlock, have_imu: bool) -> None:

@@ -133,6 +133,7 @@ class ProcessSmoother:
         self._stats: dict[str, float] = {}
         self._done: dict[int, list[SmootherEstimate]] = {}
         self._late_seqs: set[int] = set()
+        self.interrupt: Any = None       # a threading.Event (new sensor data): set, it ends a wait early
 
     def send(self, kind: str, *payload: Any) -> None:
         try:
@@ -152,21 +153,26 @@ class ProcessSmoother:
         else:
             self._stats = item
 
+    INTERRUPT_POLL_S = 0.0002   # how often a wait looks at ``interrupt``
+
     def results(self, seq: int, wait_s: float = 0.0) -> list[SmootherEstimate]:
         """Estimates made while the smoother handled IMU message ``seq``, plus any late ones.
 
-        Waits up to ``wait_s`` for them (0 in real time: the 200 Hz path never waits; a
-        result that is not there yet is applied when it comes, and counted as late).
+        Waits up to ``wait_s`` for them, and no longer once :attr:`interrupt` is set (the
+        daemon: the next sample has arrived and must not wait behind the smoother). A
+        result that is not there yet is applied when it comes, and counted as late.
         """
         import time as _time
         deadline = _time.monotonic() + wait_s
+        slice_s = 0.01 if self.interrupt is None else self.INTERRUPT_POLL_S
         while True:
             self._drain(0.0)
             while not self.outq.empty():
                 self._drain(0.0)
-            if seq in self._done or _time.monotonic() >= deadline:
+            if seq in self._done or _time.monotonic() >= deadline or (
+                    self.interrupt is not None and self.interrupt.is_set()):
                 break
-            self._drain(min(0.01, max(0.0, deadline - _time.monotonic())))
+            self._drain(min(slice_s, max(0.0, deadline - _time.monotonic())))
         out: list[SmootherEstimate] = []
         for s in sorted(k for k in self._done if k in self._late_seqs):
             out.extend(self._done.pop(s))

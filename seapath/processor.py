@@ -153,6 +153,8 @@ class Processor:
         self._aiding_of = {GnssFix: "gnss", GnssVelocity: "gnss", CourseOverGround: "gnss",
                            Heading: "heading", SpeedLog: "speedlog"}
         self._last_rate_b: Array | None = None
+        self.defer_motion = False      # the daemon: finish() completes each segment after its telegrams
+        self._unfinished: tuple[SolutionBlock, tuple] | None = None
         self.gnss: GnssAiding | None = None
         if "gnss" in self.aiding and cfg.smoother.enabled and smoother != "off":
             self.gnss = GnssAiding(make_link(GnssAiding.config(cfg), smoother), self.mru, self.nav)
@@ -178,11 +180,32 @@ class Processor:
             blocks.append(self._run_imu(imu.slice(i0, n)))
         if not blocks:
             return self._run_imu(imu)
-        return blocks[0] if len(blocks) == 1 else SolutionBlock.concat(blocks)
+        if len(blocks) == 1:
+            return blocks[0]
+        self.finish()
+        return SolutionBlock.concat(blocks)
+
+    def finish(self) -> None:
+        """Complete the last segment: surge/sway, delayed heave, monitoring points.
+
+        With :attr:`defer_motion` (the daemon) a segment's block leaves :meth:`push`
+        with what the telegrams need (attitude, heave at the IMU, position) and
+        ``motion`` still None; the daemon calls this after writing the telegrams.
+        The numbers do not depend on when it runs: the next segment, a record or
+        the end of a replay complete it first.
+        """
+        if self._unfinished is None:
+            return
+        block, args = self._unfinished
+        self._unfinished = None
+        block.motion = self.motion.update_rest(*args)
+        for key, value in snapshot_values(block.motion).items():
+            setattr(self.snapshot, key, value)
 
     def settle(self) -> None:
         """Apply the smoother's answer to the last IMU segment (the daemon calls it after writing
         that segment's telegrams; otherwise it happens before the next segment or record)."""
+        self.finish()
         if self.gnss is not None:
             self.gnss.settle()
 
@@ -260,7 +283,9 @@ class Processor:
         edges = np.searchsorted(imu.t, np.arange(imu.t[0] + self.MAX_BLOCK_S, imu.t[-1], self.MAX_BLOCK_S),
                                 side="right")
         cuts = [0, *sorted(set(int(e) for e in edges if 0 < e < n)), n]
-        return SolutionBlock.concat([self._run_segment(imu.slice(a, b)) for a, b in zip(cuts[:-1], cuts[1:])])
+        blocks = [self._run_segment(imu.slice(a, b)) for a, b in zip(cuts[:-1], cuts[1:])]
+        self.finish()
+        return SolutionBlock.concat(blocks)
 
     def _run_segment(self, imu: ImuArrays) -> SolutionBlock:
         self.settle()
@@ -272,19 +297,21 @@ class Processor:
         if not self.nav.gnss_ok(float(imu.t[-1])) and nb.quality.size and nb.quality[-1] == QUALITY_DR:
             self.mru.set_velocity(tuple(self.nav.vel_n))
         heave, heave_rate = self._heave(imu.t, mb.a_down)
-        motion = self.motion.update(imu.t, mb.roll, mb.pitch, mb.heading, mb.rate_b, mb.f_n, mb.a_down, heave,
-                                    heave_rate, nb.lat, nb.lon, nb.h, nb.vel_n)
+        heave, heave_rate, _ = self.motion.update_heave(imu.t, mb.a_down, heave, heave_rate)
         n = imu.t.size
         sig = np.tile(np.sqrt(np.diag(self.mru.attitude_covariance())), (n, 1))
         status = [LEVELLING if not math.isfinite(r) else s for r, s in zip(mb.roll, mb.status)]
         if n:
             self._last_rate_b = mb.rate_b[-1]
         block = SolutionBlock(t=imu.t, lat=nb.lat, lon=nb.lon, h=nb.h, vel_n=nb.vel_n, roll=mb.roll,
-                              pitch=mb.pitch, heading=mb.heading, heave=motion.heave,
-                              heave_rate=motion.heave_rate,
+                              pitch=mb.pitch, heading=mb.heading, heave=heave, heave_rate=heave_rate,
                               rate_b=mb.rate_b, sigma_att=sig, sigma_h=nb.sigma_h, quality=nb.quality,
-                              status=status, motion=motion)
+                              status=status)
         self._snap(block)
+        self._unfinished = (block, (imu.t, mb.roll, mb.pitch, mb.heading, mb.rate_b, mb.f_n, nb.lat, nb.lon, nb.h,
+                                    nb.vel_n))
+        if not self.defer_motion:
+            self.finish()
         return block
 
     def _heave(self, t: Array, a_down: Array) -> tuple[Array, Array]:
@@ -316,8 +343,6 @@ class Processor:
         s.nsat, s.hdop = self.nav.nsat, self.nav.hdop
         s.utc = s.t + self.utc_offset
         s.counters = {**self.counters, **self.mru.counters}
-        for key, value in snapshot_values(b.motion).items():
-            setattr(s, key, value)
 
 
     def _log_transition(self, old: str, new: str, t: float) -> None:

@@ -140,8 +140,10 @@ class LiveSource:
         self.steps = 0
         self.t_step = float("nan")          # host time of the last step (the health clock, recorded in the tick)
         self.data_ready = threading.Event()
-        for r in self.readers:
-            r.wakeup = self.data_ready
+        self.imu_ready = threading.Event()  # the IMU's data only: it ends the wait for the smoother
+        for i, r in enumerate(self.readers):
+            r.wakeup = _BothEvents(self.data_ready, self.imu_ready) if i == self.pipeline.imu_index \
+                else self.data_ready
 
     def adjust_config(self, cfg: Config) -> Config:
         return cfg
@@ -159,6 +161,7 @@ class LiveSource:
     def next_block(self) -> SourceBlock:
         """Everything received since the last call (never blocks)."""
         now = self.clock()
+        self.imu_ready.clear()             # set again by IMU data that come after this drain
         chunks = [(i, c) for i, r in enumerate(self.readers) for c in r.drain()]
         if self.recorder is not None:
             self.recorder.write_tick(now, chunks)
@@ -183,6 +186,17 @@ class LiveSource:
             r.stop()
         if self.recorder is not None:
             self.recorder.close()
+
+
+class _BothEvents:
+    """Sets two events (an input reader's ``wakeup``: any data, and IMU data)."""
+
+    def __init__(self, a: threading.Event, b: threading.Event) -> None:
+        self.a, self.b = a, b
+
+    def set(self) -> None:
+        self.b.set()
+        self.a.set()
 
 
 class SimulatorEmitter:

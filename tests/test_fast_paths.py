@@ -164,3 +164,56 @@ def test_position_tracker_same_bits(monkeypatch: pytest.MonkeyPatch) -> None:
         for f in navigator.NavBlock.__dataclass_fields__:
             assert same(getattr(a, f), getattr(b, f)) and getattr(a, f).dtype == getattr(b, f).dtype, f
     assert {int(q) for blk in small for q in blk.quality} == {0, 1, 6}
+
+
+def _processor_run(defer: bool, seconds: float) -> tuple[list, list]:
+    """One-sample pushes through a Processor as the daemon makes them (settle after each)."""
+    from dataclasses import replace
+
+    from seapath import config as config_mod
+    from seapath.io.nmea_in import NmeaDecoder, NmeaGnssAssembler
+    from seapath.processor import Processor
+    from seapath.sources import SimulatorSource
+
+    cfg = config_mod.Config()
+    src = SimulatorSource(replace(cfg.source, scenario="transit", seed=3))
+    cfg = src.adjust_config(cfg)
+    proc = Processor(cfg, None, smoother="off")
+    proc.defer_motion = defer
+    dec, asm = NmeaDecoder(), NmeaGnssAssembler()
+    sols, snaps, deferred = [], [], 0
+    t0 = None
+    while True:
+        b = src.next_block()
+        t0 = float(b.imu.t[0]) if t0 is None else t0
+        if b.imu.t[0] - t0 >= seconds:
+            break
+        events = [e for t, line in b.lines for e in asm.feed(dec.decode(line, t))]
+        for i in range(b.imu.t.size):
+            sol = proc.push(b.imu.slice(i, i + 1), events if i == 0 else [])
+            deferred += sol.motion is None        # the rest of the block waits for finish()
+            heave_before = proc.snapshot.heave
+            proc.settle()
+            if defer:
+                assert same(proc.snapshot.heave, heave_before)   # telegrams had the final heave already
+            sols.append(sol)
+            snaps.append((proc.snapshot.surge, proc.snapshot.delayed_heave, dict(proc.snapshot.points)))
+    # a record inside the sample's span completes the block before it is applied
+    assert deferred > 0.9 * len(sols) if defer else deferred == 0
+    return sols, snaps
+
+
+def test_deferred_motion_same_bits() -> None:
+    """The daemon's deferral of surge/sway, delayed heave and points (Processor.defer_motion) changes no bit."""
+    from dataclasses import fields
+
+    now, later = _processor_run(False, 40.0), _processor_run(True, 40.0)
+    assert len(now[0]) == len(later[0]) > 7000
+    for a, b in zip(now[0], later[0]):
+        for f in ("roll", "heave", "heave_rate", "lat"):
+            assert same(getattr(a, f), getattr(b, f))
+        for f in fields(lever.MotionBlock):
+            if f.name != "names":
+                assert same(getattr(a.motion, f.name), getattr(b.motion, f.name)), f.name
+    assert now[1] == later[1] or all(same(x[0], y[0]) and same(x[1], y[1]) for x, y in zip(now[1], later[1]))
+    assert any(math.isfinite(x[2]["cg"]["heave"]) for x in later[1])      # the points came out
