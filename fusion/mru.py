@@ -182,10 +182,31 @@ class Mru:
         self._last_heading_meas: Heading | None = None
         self._last_mag_b: Vec | None = None
         self.last_nis = np.zeros(3)
+        self._kf_can_wait = False                  # the block's last sample: its filter step may wait
+        self._kf_pending: tuple[float, Vec] | None = None
+
+    @property
+    def filter_step_waiting(self) -> bool:
+        """A block-12 filter step fell due at the last sample and waits for :meth:`finish_step`."""
+        return self._kf_pending is not None
+
+    def finish_step(self) -> None:
+        """Run the block-12 filter step that fell due at the last sample of the block, if it waits.
+
+        A filter step due at a block's last sample runs after the caller has read
+        that sample's outputs (the daemon: after its telegrams), and before anything
+        else changes the core: the next block, aiding, feedback. The sample's own
+        outputs never depended on it, so only when it runs moves.
+        """
+        if self._kf_pending is not None:
+            t, w_b = self._kf_pending
+            self._kf_pending = None
+            self._filter_step(t, w_b)
 
     # ------------------------------------------------------------------ aiding inputs
     def set_position(self, lat_rad: float, h_m: float) -> None:
         """Position for gravity, Earth rate and transport rate (from GNSS or config)."""
+        self.finish_step()
         if math.isfinite(lat_rad) and math.isfinite(h_m):
             self._lat, self._h = lat_rad, h_m
             self._g = earth.gravity(lat_rad, h_m)
@@ -193,11 +214,13 @@ class Mru:
 
     def set_velocity(self, vel_n: Vec | None) -> None:
         """Earth-relative velocity of the vessel in n [m/s] (None: unknown)."""
+        self.finish_step()
         self._vel_n = None if vel_n is None else (float(vel_n[0]), float(vel_n[1]), float(vel_n[2]))
         self._update_nav_rates()
 
     def add_heading(self, m: Heading) -> None:
         """External true heading (HDT/THS): eq. (10) alternative."""
+        self.finish_step()
         if not (self.cfg.use_heading and math.isfinite(m.heading)):
             return
         self._last_heading_meas = m
@@ -213,11 +236,13 @@ class Mru:
         self._heading_n += 1
 
     def add_speedlog(self, m: SpeedLog) -> None:
+        self.finish_step()
         if self.cfg.use_speedlog and math.isfinite(m.longitudinal):
             self._speedlog.add(m)
 
     def add_course(self, m: CourseOverGround) -> None:
         """GNSS course over ground: used for coarse heading when nothing better exists."""
+        self.finish_step()
         self._course = m
         if self._levelled and not self.heading_known and m.speed > 3.0 and math.isfinite(m.course):
             self._rotate_heading(_wrap(m.course - self.euler()[2]))
@@ -226,7 +251,11 @@ class Mru:
     # ------------------------------------------------------------------ IMU
     def add_imu_block(self, t: Array, dtheta_s: Array, dv_s: Array, temperature_c: Array | None = None,
                       mag_s: Array | None = None) -> MruBlock:
-        """Process N raw IMU samples (sensor frame) in time order; returns per-sample outputs."""
+        """Process N raw IMU samples (sensor frame) in time order; returns per-sample outputs.
+
+        A filter step due at the last sample waits for :meth:`finish_step` (or the next call).
+        """
+        self.finish_step()
         t = np.asarray(t, dtype=float).reshape(-1)
         n = t.size
         temp = np.full(n, math.nan) if temperature_c is None else np.asarray(temperature_c, dtype=float)
@@ -246,7 +275,9 @@ class Mru:
         out = _BlockBuilder(n)
         dth_l, dv_l, t_l = dth.tolist(), dv.tolist(), t.tolist()
         for i in range(n):
+            self._kf_can_wait = i == n - 1
             self._step(t_l[i], dth_l[i], dv_l[i], None if mag_b is None else mag_b[i], out)
+        self._kf_can_wait = False
         block = out.build(t)
         block.dtheta_b, block.dv_b = dth, dv
         return block
@@ -298,7 +329,10 @@ class Mru:
         roll, pitch, heading = quat_to_euler(self.q)
         out.add(roll, pitch, heading, w_b, f_n, f_n[2] + self._g, self.status)
         if self._acc_time >= self.cfg.kf_interval_s - 1e-9:
-            self._filter_step(t, w_b)
+            if self._kf_can_wait:
+                self._kf_pending = (t, w_b)
+            else:
+                self._filter_step(t, w_b)
         self._w_prev = w_b
 
     # ------------------------------------------------------------------ block 11
@@ -447,6 +481,7 @@ class Mru:
         accelerometer biases, and pauses its own gravity and heading measurements for
         ``hold_s``. When the smoother falls silent, block 12 carries on from there.
         """
+        self.finish_step()
         if not self._levelled or not np.all(np.isfinite(eps_n)):
             return
         self.q = qnormalize(qmul(exp_series((float(eps_n[0]), float(eps_n[1]), float(eps_n[2]))), self.q))

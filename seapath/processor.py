@@ -186,7 +186,8 @@ class Processor:
         return SolutionBlock.concat(blocks)
 
     def finish(self) -> None:
-        """Complete the last segment: surge/sway, delayed heave, monitoring points.
+        """Complete the last segment: the MRU's filter step if one fell due at its last
+        sample, surge/sway, delayed heave, monitoring points.
 
         With :attr:`defer_motion` (the daemon) a segment's block leaves :meth:`push`
         with what the telegrams need (attitude, heave at the IMU, position) and
@@ -194,6 +195,7 @@ class Processor:
         The numbers do not depend on when it runs: the next segment, a record or
         the end of a replay complete it first.
         """
+        self.mru.finish_step()
         if self._unfinished is None:
             return
         block, args = self._unfinished

@@ -181,7 +181,7 @@ def _processor_run(defer: bool, seconds: float) -> tuple[list, list]:
     proc = Processor(cfg, None, smoother="off")
     proc.defer_motion = defer
     dec, asm = NmeaDecoder(), NmeaGnssAssembler()
-    sols, snaps, deferred = [], [], 0
+    sols, snaps, deferred, kf_waited = [], [], 0, 0
     t0 = None
     while True:
         b = src.next_block()
@@ -193,13 +193,16 @@ def _processor_run(defer: bool, seconds: float) -> tuple[list, list]:
             sol = proc.push(b.imu.slice(i, i + 1), events if i == 0 else [])
             deferred += sol.motion is None        # the rest of the block waits for finish()
             heave_before = proc.snapshot.heave
+            kf_waited += proc.mru.filter_step_waiting      # the 1 Hz filter step: after the telegrams
             proc.settle()
+            assert not proc.mru.filter_step_waiting
             if defer:
                 assert same(proc.snapshot.heave, heave_before)   # telegrams had the final heave already
             sols.append(sol)
             snaps.append((proc.snapshot.surge, proc.snapshot.delayed_heave, dict(proc.snapshot.points)))
     # a record inside the sample's span completes the block before it is applied
     assert deferred > 0.9 * len(sols) if defer else deferred == 0
+    assert (kf_waited >= seconds / 2) if defer else (kf_waited == 0), kf_waited
     return sols, snaps
 
 
