@@ -48,6 +48,7 @@ from seapath.io.streams import LineSplitter
 from seapath.io.timebase import ClockOffset, UtcClock
 from seapath.io.transports import DATA, PPS, Chunk
 
+_FAULT_BITS = int(FAULTS)     # an int: enum.Flag's & costs microseconds per frame
 _NOT_BAD = frozenset({"accepted", "unknown_sentence", "ignored"})
 ROLES = ("imu", "gnss", "heading", "speedlog", "magnetometer")
 FRAME_ROLES = ("imu", "magnetometer")
@@ -178,7 +179,7 @@ class InputPipeline:
                     self._mag = (self.imu_clock.to_sensor(inp.clock.to_host(f.t)), f.mag)
                     inp.good += 1
                 continue
-            if f.status & FAULTS:
+            if f.status & _FAULT_BITS:
                 self.counts["imu_fault_frames"] += 1
                 inp.faults += 1
                 continue

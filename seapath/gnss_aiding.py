@@ -21,14 +21,17 @@ Feedback (the paper's Seapath extension): for each online estimate at epoch
 the same epoch, from a short history) is a three-axis measurement for the MRU's
 block-12 filter; the smoother's gyro and accelerometer biases replace the
 MRU's. The position tracker is anchored at the smoother's IMU position and
-velocity. Lagged estimates (smoothed over the whole window) are kept as the
-delayed output.
+velocity, measured against the last output made (``t_now``): back from coasting
+(``gnss_age_s``), a step larger than the fix's sigma is blended in over a few
+seconds instead of jumping (:mod:`seapath.fusion.navigator`). Lagged estimates
+(smoothed over the whole window) are kept as the delayed output.
 """
 from __future__ import annotations
 
 import logging
 import math
 import multiprocessing as mp
+import os
 import queue
 from collections import deque
 from dataclasses import replace
@@ -100,7 +103,14 @@ def dispatch_batch(sm: GnssSmoother, items: list[tuple[str, tuple]]) -> list[Smo
     return out
 
 
+WORKER_NICE = 5     # the smoother process yields the CPU to the 200 Hz path (its answers may come late)
+
+
 def _worker(cfg: SmootherConfig, inq: Any, outq: Any) -> None:
+    try:
+        os.nice(WORKER_NICE)
+    except OSError:       # not allowed here: run at the daemon's priority
+        pass
     sm = GnssSmoother(cfg)
     n = 0
     while True:

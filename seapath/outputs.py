@@ -329,6 +329,10 @@ class Publisher:
         self._next = [[math.nan, math.nan] for _ in sections]
         self._first = [[True, True] for _ in sections]
         self.emitted = 0          # telegram sets sent, all ports
+        # per port: (telegrams, rate) at the port rate and at the low rate
+        self._schedules = [tuple((names, rate) for names, rate in (
+            (tuple(n for n in o.telegrams if n not in set(o.low_rate_telegrams)), o.rate_hz),
+            (tuple(o.low_rate_telegrams), o.low_rate_hz))) for o in sections]
 
     MAX_CATCH_UP_S = 0.5      # behind by more (a stall), or time went back: restart the schedule
 
@@ -344,10 +348,7 @@ class Publisher:
             return 0
         sent = 0
         for i, (port, opt) in enumerate(zip(self.ports, self.options)):
-            sec = port.section
-            low = set(sec.low_rate_telegrams)
-            high = tuple(n for n in sec.telegrams if n not in low)
-            for k, (names, rate) in enumerate(((high, sec.rate_hz), (sec.low_rate_telegrams, sec.low_rate_hz))):
+            for k, (names, rate) in enumerate(self._schedules[i]):
                 if not names:
                     continue
                 period, nxt = 1.0 / rate, self._next[i][k]
