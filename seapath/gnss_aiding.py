@@ -194,6 +194,11 @@ class ProcessSmoother:
             self.late += 1
         return out
 
+    @property
+    def late_pending(self) -> bool:
+        """Some batch's answer missed its wait and is not applied yet."""
+        return bool(self._late_seqs)
+
     def stats(self) -> dict[str, float]:
         return {**self._stats, "dropped_inputs": float(self.dropped), "late_results": float(self.late),
                 "alive": float(self.proc.is_alive())}
@@ -334,6 +339,10 @@ class GnssAiding:
         while self._due:
             seq, t_sent = self._due.pop(0)
             self.apply(self.link.results(seq, self.wait_s), t_sent)
+        if getattr(self.link, "late_pending", False) and self.mru.t_prev is not None:
+            # an answer that missed its wait: applied as soon as it is there (the next step,
+            # live), not with the next batch a GNSS epoch later
+            self.apply(self.link.results(-1, 0.0), self.mru.t_prev)
 
     def on_fix(self, fix: GnssFix) -> None:
         self._post("fix", fix)
