@@ -58,6 +58,7 @@ imu_port, nmea_port, duration = int(sys.argv[1]), int(sys.argv[2]), float(sys.ar
 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 def imu(b): s.sendto(b, ("127.0.0.1", imu_port))
 def nmea(b): s.sendto(b, ("127.0.0.1", nmea_port))
+sys.setswitchinterval(0.0005)   # the writing thread gets the GIL from the block maker in time
 SimulatorEmitter(imu, nmea, scenario=sys.argv[4], speedup=1.0).run(duration_s=duration)
 """
 

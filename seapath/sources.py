@@ -19,7 +19,9 @@ lines to file descriptors or sockets (e.g. a pseudo-terminal master), so
 from __future__ import annotations
 
 import logging
+import math
 import os
+import queue
 import threading
 import time
 from dataclasses import dataclass, field, replace
@@ -239,11 +241,45 @@ class SimulatorEmitter:
             self.write_errors += 1
             return False
 
+    LOOKAHEAD_BLOCKS = 3
+
     def run(self, duration_s: float | None = None) -> None:
-        wall0, t0 = time.monotonic(), None
+        """Write frames and lines at their sensor times until ``duration_s`` or :meth:`stop`.
+
+        The simulator makes its blocks a few ahead in a thread of its own: made on the
+        spot, each block's first frame came late by the time to make it (several ms,
+        more on a busy machine), and a real IMU has no such gaps.
+        """
+        ahead: queue.Queue = queue.Queue(maxsize=self.LOOKAHEAD_BLOCKS)
+        done = threading.Event()
+
+        def make() -> None:
+            while not (done.is_set() or self._stop.is_set()):
+                b = self.sim.next_block(self.block_s)
+                while not (done.is_set() or self._stop.is_set()):
+                    try:
+                        ahead.put(b, timeout=0.05)
+                        break
+                    except queue.Full:
+                        pass
+
+        maker = threading.Thread(target=make, name="sim-emitter-maker", daemon=True)
+        maker.start()
+        try:
+            self._write_blocks(ahead, duration_s)
+        finally:
+            done.set()
+            maker.join(timeout=5.0)
+
+    def _write_blocks(self, ahead: "queue.Queue[Any]", duration_s: float | None) -> None:
+        wall0, t0 = math.nan, None
         while not self._stop.is_set():
-            b = self.sim.next_block(self.block_s)
-            t0 = float(b.t[0]) if t0 is None else t0
+            try:
+                b = ahead.get(timeout=0.05)
+            except queue.Empty:
+                continue
+            if t0 is None:
+                wall0, t0 = time.monotonic(), float(b.t[0])
             lines = list(b.nmea)
             for k in range(b.t.size):
                 t = float(b.t[k])
