@@ -8,7 +8,10 @@ after ``--settle`` seconds. Prints a table and writes
 ``benchmarks/results/smoother.json``. Each case records roll, pitch, heading,
 heave and horizontal position errors (RMS and max), the smoother's update times
 and the processor's real-time factor; ``replay`` the whole-replay real-time
-factor (files in, CSV out).
+factor (files in, CSV out). The outage case also records the way back: the
+largest output step (minus ``v dt``) in the 10 s after it, against the fix's
+horizontal 1-sigma, and how long until the output was within that sigma of the
+aided position (the output blends onto it: ``seapath.fusion.navigator``).
 
     python -m benchmarks.smoother [--duration 600] [--settle 120] [--seed 1]
 """
@@ -16,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import subprocess
 import sys
 import tempfile
@@ -25,8 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import installation_config, maxabs, rms, run_scenario
+from benchmarks.common import Run, installation_config, maxabs, rms, run_scenario
 from benchmarks.mru import extra_errors, horizontal_error_m as horizontal_error
+from seapath.fusion import earth
 from seapath.replay import ReplayInputs, run_replay
 from seapath.sim import dataset
 from seapath.sim.scenarios import override
@@ -48,6 +51,37 @@ def score(run, settle: float) -> dict:
             "restarts": st.get("restarts", 0.0), "processor_realtime_factor": (t[-1] - t[0]) / run.wall_s}
 
 
+def output_steps_m(run: Run) -> np.ndarray:
+    """Horizontal output-to-output steps with the motion taken out, ``|dp - v dt|`` [m], shape (N-1,).
+
+    ``dp`` is the north/east change of the 200 Hz position between consecutive
+    outputs, ``v`` the mean of their two velocities: what is left is a jump.
+    """
+    s = run.solution
+    rm, rn = earth.radii(s.lat[:-1])
+    dn = np.diff(s.lat) * (rm + s.h[:-1])
+    de = np.diff(s.lon) * (rn + s.h[:-1]) * np.cos(s.lat[:-1])
+    dt, v = np.diff(s.t), 0.5 * (s.vel_n[1:] + s.vel_n[:-1])
+    return np.hypot(dn - v[:, 0] * dt, de - v[:, 1] * dt)
+
+
+def recovery(run: Run, outage: tuple[float, float], window_s: float = 10.0) -> dict:
+    """How the output came back after ``outage``: the largest step over ``window_s`` after it
+    (and from the first estimate with a fix on: before it the output still coasts), the fix's
+    horizontal sigma, the offset then, and the time from the outage's end until the output was
+    within that sigma of the aided position (0 when the step back was within it: no blend)."""
+    t, nav = run.solution.t[1:], run.processor.nav
+    steps = output_steps_m(run)
+    ep = next((e for e in nav.blends if outage[1] - 1.0 <= e.t_start < outage[1] + window_s), None)
+    t_back = ep.t_start if ep is not None else outage[1]
+    largest = lambda t0: float(np.nanmax(steps[(t >= t0) & (t < outage[1] + window_s)], initial=0.0))
+    return {"largest_step_after_m": largest(outage[1]),
+            "largest_step_back_m": largest(t_back),       # from the first estimate with the new fix on
+            "fix_sigma_h_m": ep.sigma_m if ep is not None else nav.sigma_gnss,
+            "offset_at_return_m": ep.offset_m if ep is not None else 0.0,
+            "converged_after_s": ep.t_within_sigma - outage[1] if ep is not None else 0.0}
+
+
 def outage_case(duration: float, settle: float, seed: int) -> dict:
     scn = override("transit", gnss__outages_s=(OUTAGE,))
     run = run_scenario(scn, duration, {"gnss", "heading"}, seed=seed)
@@ -56,11 +90,11 @@ def outage_case(duration: float, settle: float, seed: int) -> dict:
     e = run.errors_deg()
     inside = (t >= OUTAGE[0]) & (t < OUTAGE[1])
     i_end = int(np.searchsorted(t, OUTAGE[1] - 1e-3)) - 1
-    after = (t >= OUTAGE[1]) & (t < OUTAGE[1] + 5.0)
     return {"outage_s": OUTAGE, "horizontal_error_end_m": float(err[i_end]),
             "roll_rms_in_outage": rms(e["roll"][inside]), "pitch_rms_in_outage": rms(e["pitch"][inside]),
-            "largest_step_after_m": float(np.max(np.abs(np.diff(err[after])))) if after.any() else math.nan,
+            **recovery(run, OUTAGE),
             "horizontal_error_5s_after_m": float(err[int(np.searchsorted(t, OUTAGE[1] + 5.0))]),
+            "horizontal_error_10s_after_m": float(err[int(np.searchsorted(t, OUTAGE[1] + 10.0))]),
             **{k: v for k, v in score(run, settle).items() if k.endswith(("_rms", "_max", "_rms_m", "_max_m"))}}
 
 
@@ -123,8 +157,11 @@ def main() -> None:
     print(f"targets: roll/pitch <= 0.02 deg, heading <= 0.05 (HDT) / 0.3 (GNSS only), horizontal <= 0.6 m")
     print(f"60 s outage {OUTAGE}: horizontal error at its end {outage['horizontal_error_end_m']:.2f} m "
           f"(target 5), roll/pitch RMS in it {outage['roll_rms_in_outage']:.4f}/{outage['pitch_rms_in_outage']:.4f}"
-          f" deg (target 0.05), 5 s after {outage['horizontal_error_5s_after_m']:.2f} m, largest step after "
-          f"{outage['largest_step_after_m']:.2f} m")
+          f" deg (target 0.05), 5 s after {outage['horizontal_error_5s_after_m']:.2f} m")
+    print(f"back from the outage: {outage['offset_at_return_m']:.2f} m to go, largest output step (minus v dt) in "
+          f"the 10 s after {outage['largest_step_after_m']:.3f} m ({outage['largest_step_back_m']:.3f} m from the "
+          f"first estimate with a fix on) against the fix's 1-sigma {outage['fix_sigma_h_m']:.2f} m (target: below "
+          f"it), within that sigma of the aided position after {outage['converged_after_s']:.1f} s")
     print(f"outliers: position RMS {worse * 100:+.1f} % against clean (target <= +10 %)")
     print(f"whole replay (files in, CSV out): {speed['replay_realtime_factor']:.0f}x real time "
           f"({speed['wall_s']:.1f} s for {speed['duration_s']:.0f} s; target 100x); 'seapath replay' command "

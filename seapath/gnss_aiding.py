@@ -21,10 +21,10 @@ Feedback (the paper's Seapath extension): for each online estimate at epoch
 the same epoch, from a short history) is a three-axis measurement for the MRU's
 block-12 filter; the smoother's gyro and accelerometer biases replace the
 MRU's. The position tracker is anchored at the smoother's IMU position and
-velocity, measured against the last output made (``t_now``): back from coasting
-(``gnss_age_s``), a step larger than the fix's sigma is blended in over a few
-seconds instead of jumping (:mod:`seapath.fusion.navigator`). Lagged estimates
-(smoothed over the whole window) are kept as the delayed output.
+velocity; back from coasting (``gnss_age_s``), a step larger than the fix's
+sigma from the last output is blended in over a few seconds instead of jumping
+(:mod:`seapath.fusion.navigator`). Lagged estimates (smoothed over the whole
+window) are kept as the delayed output.
 """
 from __future__ import annotations
 
@@ -384,7 +384,7 @@ class GnssAiding:
                 self.history.corrected(t_now, dR)
                 self.counters["smoother_feedback"] += 1
             sig_h = math.nan if e.cov_pos_n is None else math.sqrt(e.cov_pos_n[0, 0] + e.cov_pos_n[1, 1])
-            self.nav.set_state(e.t, e.lat, e.lon, e.h, e.vel_n, sig_h)
+            self.nav.set_state(e.t, e.lat, e.lon, e.h, e.vel_n, sig_h, gnss_age_s=e.gnss_age_s)
             self.mru.set_velocity(tuple(e.vel_n))
             self.mru.set_position(e.lat, e.h)
             self.last = e
