@@ -120,6 +120,67 @@ class Snapshot:
     imu_health: str = "NOMINAL"           # the IMU's health: DEGRADED reduces the attitude flags
 
 
+@dataclass
+class MotionInputs:
+    """What :class:`MotionChain` needs of one segment beyond its :class:`SolutionBlock` columns."""
+
+    n: int                    # epochs in the segment (consecutive rows of the block)
+    a_down: Array             # (n,) vertical kinematic acceleration [m/s^2, + down]
+    f_n: Array                # (n, 3) specific force in n [m/s^2]
+
+
+class MotionChain:
+    """Downstream of the MRU and navigator: heave at the IMU, then :class:`MotionPoints`.
+
+    Per segment :meth:`heave_at_imu` (the complementary filter, then the adaptive
+    estimate once designed) and then :meth:`rest` (surge/sway, delayed heave,
+    monitoring points). Nothing here feeds back into the MRU, the navigator or the
+    smoother, so the chain may run behind them, in this process or another one
+    (``seapath.pipeline``), with the same bits as long as it sees the same segments.
+    """
+
+    def __init__(self, cfg: config_mod.Config) -> None:
+        self.heave = RealtimeHeave(period_s=cfg.heave.period_s, damping=cfg.heave.damping, auto=cfg.heave.auto)
+        self.motion = MotionPoints(config_mod.motion_config(cfg), self.heave)
+        self._t_heave: float | None = None
+
+    def heave_at_imu(self, t: Array, a_down: Array) -> tuple[Array, Array]:
+        """Heave and heave rate (N,) at the IMU for a segment (what the telegrams need)."""
+        heave, heave_rate = self._realtime(t, a_down)
+        heave, heave_rate, _ = self.motion.update_heave(t, a_down, heave, heave_rate)
+        return heave, heave_rate
+
+    def rest(self, t: Array, roll: Array, pitch: Array, heading: Array, rate_b: Array, f_n: Array,
+             lat: Array, lon: Array, h: Array, vel_n: Array) -> MotionBlock:
+        """The rest of the segment given to :meth:`heave_at_imu` just before."""
+        return self.motion.update_rest(t, roll, pitch, heading, rate_b, f_n, lat, lon, h, vel_n)
+
+    def complete(self, block: SolutionBlock, segments: list[MotionInputs]) -> None:
+        """Fill ``heave``, ``heave_rate`` and ``motion`` of a block made of ``segments`` (in order)."""
+        motions, i0 = [], 0
+        for seg in segments:
+            i1 = i0 + seg.n
+            t = block.t[i0:i1]
+            block.heave[i0:i1], block.heave_rate[i0:i1] = self.heave_at_imu(t, seg.a_down)
+            motions.append(self.rest(t, block.roll[i0:i1], block.pitch[i0:i1], block.heading[i0:i1],
+                                     block.rate_b[i0:i1], seg.f_n, block.lat[i0:i1], block.lon[i0:i1],
+                                     block.h[i0:i1], block.vel_n[i0:i1]))
+            i0 = i1
+        if i0 != block.t.size:
+            raise ValueError(f"MotionChain.complete: segments of {i0} epochs for a block of {block.t.size}")
+        block.motion = motions[0] if len(motions) == 1 else MotionBlock.concat(motions)
+
+    def _realtime(self, t: Array, a_down: Array) -> tuple[Array, Array]:
+        out_h = np.full(t.size, math.nan)
+        out_r = np.full(t.size, math.nan)
+        upd = self.heave.update
+        for i, (ti, a) in enumerate(zip(t.tolist(), a_down.tolist())):
+            if self._t_heave is not None and math.isfinite(a):
+                out_h[i], out_r[i] = upd(a, ti - self._t_heave)
+            self._t_heave = ti
+        return out_h, out_r
+
+
 class Processor:
     """MRU core + heave + position tracker, fed in time order (see module doc)."""
 
@@ -136,14 +197,13 @@ class Processor:
                        use_speedlog=mcfg.use_speedlog and "speedlog" in self.aiding,
                        use_magnetometer=mcfg.use_magnetometer and "magnetic" in self.aiding)
         self.mru = Mru(mcfg)
-        self.heave = RealtimeHeave(period_s=cfg.heave.period_s, damping=cfg.heave.damping, auto=cfg.heave.auto)
-        self.motion = MotionPoints(config_mod.motion_config(cfg), self.heave)
+        self.chain = MotionChain(cfg)
+        self.heave, self.motion = self.chain.heave, self.chain.motion
         self.nav = PositionTracker(tuple(cfg.vessel.lever_arm_imu_to_antenna_m), cfg.aiding.gnss_timeout_s,
                                    cfg.aiding.dead_reckoning_limit_s)
         self.nav.geoid_sep_m = cfg.aiding.geoid_separation_m
         self._pending: list[tuple[float, int, Any]] = []
         self._seq = 0
-        self._t_heave: float | None = None
         self.utc_offset = math.nan
         self.snapshot = Snapshot()
         self.counters = {"events": 0, "events_unused": 0, "events_late": 0, "utc_jumps": 0}
@@ -155,6 +215,7 @@ class Processor:
         self._last_rate_b: Array | None = None
         self.defer_motion = False      # the daemon: finish() completes each segment after its telegrams
         self._unfinished: tuple[SolutionBlock, tuple] | None = None
+        self._exported: list[MotionInputs] | None = None   # export_motion(): the chain runs elsewhere
         self.gnss: GnssAiding | None = None
         if "gnss" in self.aiding and cfg.smoother.enabled and smoother != "off":
             self.gnss = GnssAiding(make_link(GnssAiding.config(cfg), smoother), self.mru, self.nav)
@@ -185,6 +246,23 @@ class Processor:
         self.finish()
         return SolutionBlock.concat(blocks)
 
+    def export_motion(self) -> None:
+        """From now on leave the downstream chain (:class:`MotionChain`) to the caller.
+
+        Blocks leave :meth:`push` with ``heave``/``heave_rate`` NaN and ``motion``
+        None; :meth:`take_motion_inputs` gives, per segment, what the chain needs
+        beyond the block's columns (``seapath.pipeline`` runs it in a second process).
+        Nothing in the chain feeds back, so the MRU, navigator and smoother are unchanged.
+        """
+        self._exported = []
+
+    def take_motion_inputs(self) -> list[MotionInputs]:
+        """The segments processed since the last call, in order (:meth:`export_motion`)."""
+        if self._exported is None:
+            return []
+        out, self._exported = self._exported, []
+        return out
+
     def finish(self) -> None:
         """Complete the last segment: the MRU's filter step if one fell due at its last
         sample, surge/sway, delayed heave, monitoring points.
@@ -200,7 +278,7 @@ class Processor:
             return
         block, args = self._unfinished
         self._unfinished = None
-        block.motion = self.motion.update_rest(*args)
+        block.motion = self.chain.rest(*args)
         for key, value in snapshot_values(block.motion).items():
             setattr(self.snapshot, key, value)
 
@@ -298,9 +376,12 @@ class Processor:
         nb = self.nav.propagate(imu.t, self.mru.euler()[2] if self.mru.levelled else math.nan)
         if not self.nav.gnss_ok(float(imu.t[-1])) and nb.quality.size and nb.quality[-1] == QUALITY_DR:
             self.mru.set_velocity(tuple(self.nav.vel_n))
-        heave, heave_rate = self._heave(imu.t, mb.a_down)
-        heave, heave_rate, _ = self.motion.update_heave(imu.t, mb.a_down, heave, heave_rate)
         n = imu.t.size
+        if self._exported is None:
+            heave, heave_rate = self.chain.heave_at_imu(imu.t, mb.a_down)
+        else:
+            heave, heave_rate = np.full(n, math.nan), np.full(n, math.nan)
+            self._exported.append(MotionInputs(n, mb.a_down, mb.f_n))
         sig = np.tile(np.sqrt(np.diag(self.mru.attitude_covariance())), (n, 1))
         status = [LEVELLING if not math.isfinite(r) else s for r, s in zip(mb.roll, mb.status)]
         if n:
@@ -310,21 +391,13 @@ class Processor:
                               rate_b=mb.rate_b, sigma_att=sig, sigma_h=nb.sigma_h, quality=nb.quality,
                               status=status)
         self._snap(block)
+        if self._exported is not None:
+            return block
         self._unfinished = (block, (imu.t, mb.roll, mb.pitch, mb.heading, mb.rate_b, mb.f_n, nb.lat, nb.lon, nb.h,
                                     nb.vel_n))
         if not self.defer_motion:
             self.finish()
         return block
-
-    def _heave(self, t: Array, a_down: Array) -> tuple[Array, Array]:
-        out_h = np.full(t.size, math.nan)
-        out_r = np.full(t.size, math.nan)
-        upd = self.heave.update
-        for i, (ti, a) in enumerate(zip(t.tolist(), a_down.tolist())):
-            if self._t_heave is not None and math.isfinite(a):
-                out_h[i], out_r[i] = upd(a, ti - self._t_heave)
-            self._t_heave = ti
-        return out_h, out_r
 
     def _snap(self, b: SolutionBlock) -> None:
         if b.t.size == 0:

@@ -4,11 +4,14 @@ Inputs are the replay formats of :mod:`seapath.io.textfiles`. GNSS position and
 velocity files and a time-tagged NMEA log may be combined; all aiding records
 are merged by time and met with the IMU samples by
 :class:`~seapath.processor.Processor`, the same object ``seapath run`` uses.
+On two cores a long replay runs the heave, motion and CSV chain, which feeds
+nothing back, in a second process (:mod:`seapath.pipeline`): the same bytes.
 """
 from __future__ import annotations
 
 import logging
 import math
+import os
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -20,11 +23,13 @@ from . import calfile, config as config_mod, health
 from .io import textfiles
 from .io.nmea_in import NmeaDecoder, NmeaGnssAssembler
 from .processor import AIDING, ImuArrays, Processor
+from .pipeline import SolutionStage
 from .progress import Progress
 from .solution import SolutionWriter
 
 log = logging.getLogger(__name__)
 CHUNK_SAMPLES = 1000
+PIPELINE_MIN_SAMPLES = 20_000    # below this (100 s at 200 Hz) a second process does not pay for itself
 
 
 @dataclass
@@ -48,6 +53,7 @@ class ReplayReport:
     warnings: list[str] = field(default_factory=list)
     delayed: list[Any] = field(default_factory=list)          # lagged smoother estimates (delayed output)
     smoother: dict[str, float] = field(default_factory=dict)
+    pipelined: bool = False              # heave, motion and the CSV ran in a second process (seapath.pipeline)
 
     @property
     def realtime_factor(self) -> float:
@@ -102,10 +108,58 @@ def aiding_notes(used: set[str], requested: set[str] | None, provided: set[str])
     return notes
 
 
+def use_pipeline(requested: bool | None, samples: int, on_block: Callable[[Any], None] | None) -> bool:
+    """Whether the heave/motion/CSV chain runs in a second process (:mod:`seapath.pipeline`).
+
+    ``requested`` True or False decides; None: when there are two cores to use, the
+    input is long enough to pay for the worker, and no ``on_block`` callback wants
+    complete blocks in this process.
+    """
+    if requested is not None:
+        if requested and on_block is not None:
+            raise ValueError("run_replay: on_block needs complete blocks in this process; expected pipeline=False")
+        return requested
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return on_block is None and cores >= 2 and samples >= PIPELINE_MIN_SAMPLES
+
+
+def _feed(proc: Processor, imu: Any, events: list[Any], out: SolutionWriter | SolutionStage, states: Any,
+          progress: bool, on_block: Callable[[Any], None] | None) -> None:
+    """Push the IMU in chunks of ``CHUNK_SAMPLES`` with the records up to each chunk's end; write each block."""
+    bar = Progress(float(len(imu)), "replay") if progress else None
+    ev_i = 0
+    for i0 in range(0, len(imu), CHUNK_SAMPLES):
+        i1 = min(i0 + CHUNK_SAMPLES, len(imu))
+        t_end = imu.t[i1 - 1]
+        j = ev_i
+        while j < len(events) and events[j].t <= t_end:
+            j += 1
+        block = proc.push(ImuArrays(imu.t[i0:i1], imu.dtheta[i0:i1], imu.dv[i0:i1],
+                                    imu.temperature[i0:i1], imu.mag[i0:i1]), events[ev_i:j])
+        health.feed_records(states, block.t, events[ev_i:j])
+        block.health = [states.evaluate(proc.snapshot.status)] * block.t.size
+        ev_i = j
+        if isinstance(out, SolutionStage):
+            out.write(block, proc.take_motion_inputs())
+        else:
+            out.write(block)
+        if on_block is not None:
+            on_block(block)
+        if bar:
+            bar.update(i1)
+    if bar:
+        bar.close()
+
+
 def run_replay(inputs: ReplayInputs, solution_path: str | Path, cfg: config_mod.Config | None = None,
                aiding: set[str] | None = None, lever_arm_antenna: tuple[float, float, float] | None = None,
-               progress: bool = True, on_block: Callable[[Any], None] | None = None) -> ReplayReport:
-    """Process the inputs and write the solution CSV; returns a report of what happened."""
+               progress: bool = True, on_block: Callable[[Any], None] | None = None,
+               pipeline: bool | None = None) -> ReplayReport:
+    """Process the inputs and write the solution CSV; returns a report of what happened.
+
+    ``pipeline`` (see :func:`use_pipeline`): heave, motion and the CSV in a second
+    process, the same bytes as in this one.
+    """
     cfg = cfg or config_mod.Config()
     if lever_arm_antenna is not None:
         cfg = replace(cfg, vessel=replace(cfg.vessel, lever_arm_imu_to_antenna_m=tuple(lever_arm_antenna)))
@@ -115,36 +169,21 @@ def run_replay(inputs: ReplayInputs, solution_path: str | Path, cfg: config_mod.
     used = provided & (set(AIDING) if aiding is None else aiding)
     cal_path = config_mod.calibration_path(cfg)
     calibration = calfile.load_calibration(cal_path) if cal_path else None
-    proc = Processor(cfg, calibration, used)
-    report = ReplayReport(samples=len(imu), aiding_used=tuple(sorted(used)),
-                          aiding_notes=aiding_notes(used, aiding, provided), nmea_counts=counts,
-                          warnings=list(imu.warnings) + warnings)
-    for note in report.aiding_notes:
-        log.info(note)
-    states = health.sensor_time_health(sorted(used & {"gnss", "heading", "speedlog"}), lambda: proc.snapshot.t,
-                                       health.rules(cfg.health))
-    start = time.perf_counter()
-    bar = Progress(float(len(imu)), "replay") if progress else None
-    ev_i = 0
-    with SolutionWriter(solution_path) as out:
-        for i0 in range(0, len(imu), CHUNK_SAMPLES):
-            i1 = min(i0 + CHUNK_SAMPLES, len(imu))
-            t_end = imu.t[i1 - 1]
-            j = ev_i
-            while j < len(events) and events[j].t <= t_end:
-                j += 1
-            block = proc.push(ImuArrays(imu.t[i0:i1], imu.dtheta[i0:i1], imu.dv[i0:i1],
-                                        imu.temperature[i0:i1], imu.mag[i0:i1]), events[ev_i:j])
-            health.feed_records(states, block.t, events[ev_i:j])
-            block.health = [states.evaluate(proc.snapshot.status)] * block.t.size
-            ev_i = j
-            out.write(block)
-            if on_block is not None:
-                on_block(block)
-            if bar:
-                bar.update(i1)
-    if bar:
-        bar.close()
+    staged = use_pipeline(pipeline, len(imu), on_block)
+    with (SolutionStage(cfg, solution_path) if staged else SolutionWriter(solution_path)) as out:
+        proc = Processor(cfg, calibration, used)
+        if staged:
+            proc.export_motion()
+        report = ReplayReport(samples=len(imu), aiding_used=tuple(sorted(used)),
+                              aiding_notes=aiding_notes(used, aiding, provided), nmea_counts=counts,
+                              warnings=list(imu.warnings) + warnings, pipelined=staged)
+        for note in report.aiding_notes:
+            log.info(note)
+        start = time.perf_counter()
+        _feed(proc, imu, events, out, health.sensor_time_health(
+            sorted(used & {"gnss", "heading", "speedlog"}), lambda: proc.snapshot.t, health.rules(cfg.health)),
+            progress, on_block)
+        out.close()
     proc.flush_events()
     report.delayed = proc.gnss.take_delayed() if proc.gnss is not None else []
     report.smoother = proc.gnss.stats() if proc.gnss is not None else {}

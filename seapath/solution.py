@@ -32,6 +32,7 @@ heave at ``delayed_t``. Last, per point (``cg`` first, then each
 from __future__ import annotations
 
 import math
+from itertools import compress
 from pathlib import Path
 from typing import TextIO
 
@@ -49,6 +50,7 @@ MOTION_COLUMNS = (("surge", "%.4f"), ("sway", "%.4f"), ("heave_period", "%.2f"),
                   ("surge_sway_settled", "%d"), ("heave_adaptive", "%d"), ("delayed_t", "%.5f"),
                   ("delayed_heave", "%.4f"), ("delayed_heave_rate", "%.4f"), ("delayed_surge", "%.4f"),
                   ("delayed_sway", "%.4f"), ("heave_divergence", "%.4f"), ("divergence_alarm", "%d"))
+MAX_ROW_FORMATS = 4096
 _POINT_FORMATS = dict.fromkeys(POINT_QUANTITIES, "%.4f") | {"lat": "%.9f", "lon": "%.9f", "h": "%.3f"}
 
 
@@ -61,23 +63,52 @@ def motion_header(names: tuple[str, ...] = ("cg",)) -> tuple[str, ...]:
 COLUMNS = BASE_COLUMNS + motion_header()
 
 
-def _motion_fields(mb: MotionBlock | None, n: int, names: tuple[str, ...]) -> list[list[str]]:
-    """The motion columns of ``n`` rows as text (empty fields without a motion block)."""
-    if mb is None:
-        return [[""] * (len(MOTION_COLUMNS) + len(names) * len(POINT_QUANTITIES)) for _ in range(n)]
+def _motion_table(mb: MotionBlock, names: tuple[str, ...]) -> tuple[np.ndarray, tuple[str, ...]]:
+    """The motion columns of a block as one (N, M) float table (lat/lon in degrees) and their formats."""
     deg = 180.0 / math.pi
-    cols, fmts = [], []
-    for name, fmt in MOTION_COLUMNS:
-        cols.append(np.asarray(getattr(mb, name), dtype=float))
-        fmts.append(fmt)
+    cols = [np.asarray(getattr(mb, name), dtype=float) for name, _ in MOTION_COLUMNS]
+    fmts = [fmt for _, fmt in MOTION_COLUMNS]
     per_point = point_columns(mb)
     for p in names:
         for q in POINT_QUANTITIES:
             col = per_point[f"{p}_{q}"]
             cols.append(col * deg if q in ("lat", "lon") else col)
             fmts.append(_POINT_FORMATS[q])
-    table = np.column_stack(cols).tolist() if cols else [[] for _ in range(n)]
-    return [[("" if not math.isfinite(x) else f % x) for f, x in zip(fmts, row)] for row in table]
+    return np.column_stack(cols), tuple(fmts)
+
+
+class _RowFormat:
+    """``%``-format strings of a row for each pattern of empty (non-finite) fields, made once each.
+
+    A field is ``fmt % x``, or empty when ``x`` is not finite (unknown); the whole
+    row is one ``%`` operation on its finite values, which gives the same text as
+    formatting field by field and joining with commas.
+    """
+
+    def __init__(self, fmts: tuple[str, ...]) -> None:
+        self.fmts = fmts
+        self.full = ",".join(fmts)
+        self._by_mask: dict[tuple[bool, ...], str] = {}
+
+    def __call__(self, mask: tuple[bool, ...]) -> str:
+        fmt = self._by_mask.get(mask)
+        if fmt is None:
+            if len(self._by_mask) >= MAX_ROW_FORMATS:      # bounded: a long run meets few patterns
+                self._by_mask.clear()
+            fmt = self._by_mask[mask] = ",".join(f if ok else "" for f, ok in zip(self.fmts, mask))
+        return fmt
+
+
+def _format_rows(table: np.ndarray, fmt: _RowFormat) -> list[str]:
+    """Each row of ``table`` (N, M) as text, empty fields where not finite."""
+    finite = np.isfinite(table)
+    rows, full = table.tolist(), fmt.full
+    if finite.all():
+        return [full % tuple(r) for r in rows]
+    out = []
+    for r, ok, mask in zip(rows, finite.all(axis=1).tolist(), finite.tolist()):
+        out.append(full % tuple(r) if ok else fmt(tuple(mask)) % tuple(compress(r, mask)))
+    return out
 
 
 class SolutionWriter:
@@ -88,6 +119,8 @@ class SolutionWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._f: TextIO = open(self.path, "w", encoding="ascii", newline="\n")
         self._names: tuple[str, ...] | None = None     # point names: the header is written with the first block
+        self._head = _RowFormat(_FORMATS)
+        self._motion: _RowFormat | None = None
         self.rows = 0
 
     def _header(self, names: tuple[str, ...]) -> None:
@@ -100,17 +133,19 @@ class SolutionWriter:
         cols = np.column_stack([b.t, b.lat * deg, b.lon * deg, b.h, b.vel_n, b.roll * deg, b.pitch * deg,
                                 b.heading * deg, b.heave, b.heave_rate, b.sigma_att * deg, b.sigma_h])
         self._header(b.motion.names if b.motion is not None else ("cg",))
-        motion = _motion_fields(b.motion, b.t.size, self._names or ())
-        lines = []
-        finite = np.isfinite(cols).all(axis=1).tolist()
-        row_fmt = ",".join(_FORMATS)
-        health = b.health if b.health is not None else [""] * b.t.size
-        for row, ok, q, st, hs, extra in zip(cols.tolist(), finite, b.quality.tolist(), b.status, health, motion):
-            if ok:                                   # the common case: one format for the whole row
-                head = row_fmt % tuple(row)
-            else:
-                head = ",".join("" if not math.isfinite(x) else fmt % x for fmt, x in zip(_FORMATS, row))
-            lines.append(",".join([head, str(q), st, hs, *extra]))
+        n = b.t.size
+        health = b.health if b.health is not None else [""] * n
+        heads = _format_rows(cols, self._head)
+        if b.motion is None:
+            empty = "," * (len(MOTION_COLUMNS) + len(self._names or ()) * len(POINT_QUANTITIES))
+            tails = [empty] * n
+        else:
+            table, fmts = _motion_table(b.motion, self._names or ())
+            if self._motion is None or self._motion.fmts != fmts:
+                self._motion = _RowFormat(fmts)
+            tails = ["," + t for t in _format_rows(table, self._motion)]
+        lines = [f"{head},{q},{st},{hs}{tail}"
+                 for head, q, st, hs, tail in zip(heads, b.quality.tolist(), b.status, health, tails)]
         if lines:
             self._f.write("\n".join(lines) + "\n")
         self.rows += len(lines)
