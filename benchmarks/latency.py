@@ -7,8 +7,10 @@ GNSS NMEA input on UDP (loopback), fed at real time (200 Hz IMU, 5 Hz GNSS) by
 the simulator in another process; the GNSS smoother in its own process; zenoh
 publishing (peer on 127.0.0.1, scouting off) with a ``seapath console``
 subscribed from a third process (the emitter, the console and the UDP receiver
-stand for other machines: they run at nice 10 so that they take the CPU only
-when the daemon does not need it); an output port at 200 Hz ($PSXN,23 and
+stand for other machines: the console and the receiver run as SCHED_IDLE (else
+nice 10), so that they take the CPU only when the daemon does not need it; the
+emitter simulates the whole run first, then sends each frame on time at normal
+priority, as an IMU would); an output port at 200 Hz ($PSXN,23 and
 $PSXN,20, with GGA/HDT/ZDA at 1 Hz) on UDP to loopback. The daemon measures,
 per loop step, the host time from the arrival of the step's oldest IMU chunk
 (the reader thread's receive stamp) to the return of the port writes, and the
@@ -37,6 +39,21 @@ from seapath.daemon import StepProbe
 RESULTS = Path(__file__).parent / "results"
 OTHER_MACHINES_NICE = 10     # emitter (the sensors), console and UDP receiver (bridge clients)
 
+
+def other_machine() -> None:
+    """``preexec_fn`` of the stand-ins for other machines: SCHED_IDLE, else nice 10.
+
+    On the vessel the sensors and the bridge clients have CPUs of their own. Here
+    they share the daemon's two cores; at nice 10 a stand-in woken by a datagram
+    still preempted the daemon on its core (the sender's CPU, CFS wake-up
+    preemption of a sleeper) and the daemon lost 3-4 ms inside sendto in 1 % of
+    steps. A SCHED_IDLE task never preempts a normal one; it runs when a core is free.
+    """
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):
+        os.nice(OTHER_MACHINES_NICE)
+
 SINK = """
 import signal, socket, sys
 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -58,8 +75,8 @@ imu_port, nmea_port, duration = int(sys.argv[1]), int(sys.argv[2]), float(sys.ar
 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 def imu(b): s.sendto(b, ("127.0.0.1", imu_port))
 def nmea(b): s.sendto(b, ("127.0.0.1", nmea_port))
-sys.setswitchinterval(0.0005)   # the writing thread gets the GIL from the block maker in time
-SimulatorEmitter(imu, nmea, scenario=sys.argv[4], speedup=1.0).run(duration_s=duration)
+# all of the run is simulated first: while sending, the sensors' stand-in takes almost no CPU
+SimulatorEmitter(imu, nmea, scenario=sys.argv[4], speedup=1.0).run(duration_s=duration, premake=True)
 """
 
 
@@ -69,7 +86,8 @@ def free_port(kind: int) -> int:
         return s.getsockname()[1]
 
 
-def service_config(tmp: Path, imu_port: int, nmea_port: int, out_port: int, zenoh_port: int, scenario: str):
+def service_config(tmp: Path, imu_port: int, nmea_port: int, out_port: int, zenoh_port: int, scenario: str,
+                   zenoh: bool = True, smoother: bool = True):
     from seapath import config
     from seapath.sim.scenarios import get_scenario
     scn = get_scenario(scenario)
@@ -84,7 +102,8 @@ def service_config(tmp: Path, imu_port: int, nmea_port: int, out_port: int, zeno
         "vessel": {"lever_arm_imu_to_antenna_m": list(scn.lever_imu_to_antenna_b),
                    "lever_arm_imu_to_cg_m": [-x for x in scn.lever_cg_to_imu_b],
                    "initial_latitude_deg": scn.start_lat_deg},
-        "zenoh": {"enabled": True, "listen_port": zenoh_port},
+        "zenoh": {"enabled": zenoh, "listen_port": zenoh_port},
+        "smoother": {"enabled": smoother},
         "log": {"directory": str(tmp / "logs"), "status_interval_s": 3600.0},
     })
 
@@ -122,32 +141,34 @@ def late_steps(rows: np.ndarray, limit_s: float = 1e-3) -> dict:
     return out
 
 
-def run(duration_s: float, scenario: str = "transit") -> dict:
+def run(duration_s: float, scenario: str = "transit", zenoh: bool = True, smoother: bool = True) -> dict:
     import tempfile
     from seapath.daemon import Daemon
     tmp = Path(tempfile.mkdtemp(prefix="seapath-latency-"))
     imu_port, nmea_port, out_port = (free_port(socket.SOCK_DGRAM) for _ in range(3))
     zenoh_port = free_port(socket.SOCK_STREAM)
     # the bridge's receiver runs in its own process, as it would on the ship's network
-    sink = subprocess.Popen(["nice", "-n", str(OTHER_MACHINES_NICE), sys.executable, "-c", SINK, str(out_port)],
+    sink = subprocess.Popen([sys.executable, "-c", SINK, str(out_port)], preexec_fn=other_machine,
                             stdout=subprocess.PIPE, text=True)
-    cfg = service_config(tmp, imu_port, nmea_port, out_port, zenoh_port, scenario)
-    daemon = Daemon(cfg, duration_s=duration_s + 2.0, stdout=io.StringIO(), stderr=io.StringIO())
+    cfg = service_config(tmp, imu_port, nmea_port, out_port, zenoh_port, scenario, zenoh, smoother)
+    daemon = Daemon(cfg, stdout=io.StringIO(), stderr=io.StringIO())     # stopped after the emitter
     daemon.probe = StepProbe()
     thread = threading.Thread(target=daemon.run, name="daemon")
     thread.start()
     time.sleep(1.0)
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     # the simulator stands for the sensors and the console for a client on the bridge: on a vessel they
-    # are other machines, here they share the 2 cores, so they run at a lower CPU priority
-    nice = ["nice", "-n", str(OTHER_MACHINES_NICE)]
-    emitter = subprocess.Popen([*nice, sys.executable, "-c", EMITTER, str(imu_port), str(nmea_port), str(duration_s),
+    # are other machines, here they share the 2 cores, so they run as SCHED_IDLE (other_machine)
+    # the sensors' stand-in sends at normal priority (an IMU sends on time), its simulation made beforehand
+    emitter = subprocess.Popen([sys.executable, "-c", EMITTER, str(imu_port), str(nmea_port), str(duration_s),
                                 scenario], env=env)
-    console = subprocess.Popen([*nice, sys.executable, "-m", "seapath", "console", "--connect",
+    console = subprocess.Popen([sys.executable, "-m", "seapath", "console", "--connect",
                                 f"tcp/127.0.0.1:{zenoh_port}"], stdout=subprocess.DEVNULL,
-                               stderr=subprocess.DEVNULL, env=env)
+                               stderr=subprocess.DEVNULL, env=env, preexec_fn=other_machine)
     try:
-        emitter.wait(timeout=duration_s + 120)
+        emitter.wait(timeout=duration_s + 300)       # it first simulates the whole run
+        time.sleep(0.5)
+        daemon.stop.set()
         thread.join(timeout=60)
     finally:
         console.terminate()
@@ -158,7 +179,8 @@ def run(duration_s: float, scenario: str = "transit") -> dict:
     summary["late_steps"] = late_steps(daemon.probe.rows())
     smoother = daemon.health.get("states", {})
     zen = daemon.health.get("zenoh", {})
-    return {"scenario": scenario, "duration_s": duration_s, **summary, "udp_datagrams_received": received[0],
+    return {"scenario": scenario, "duration_s": duration_s, "zenoh": zenoh, "smoother_enabled": smoother,
+            **summary, "udp_datagrams_received": received[0],
             "final_health": {k: v.get("state") for k, v in smoother.items()},
             "zenoh_published": {k: v for k, v in zen.items() if isinstance(v, (int, float))},
             "smoother": {k: daemon.health.get("smoother", {}).get(k) for k in
@@ -174,10 +196,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scenario", default="transit")
     p.add_argument("--out", default=str(RESULTS / "latency.json"))
     p.add_argument("--quick", action="store_true", help="a short smoke run (30.0 s)")
+    p.add_argument("--no-zenoh", action="store_true", help="diagnostic: zenoh off (the target is with it on)")
+    p.add_argument("--no-smoother", action="store_true", help="diagnostic: smoother off (the target is with it)")
     args = p.parse_args(argv)
     if args.quick:
         args.duration = 30.0
-    res = run(args.duration, args.scenario)
+    res = run(args.duration, args.scenario, zenoh=not args.no_zenoh, smoother=not args.no_smoother)
     rows = [("latency p50 [ms]", res["latency_ms_p50"], "-"), ("latency p99 [ms]", res["latency_ms_p99"], "<= 1"),
             ("latency max [ms]", res["latency_ms_max"], "-"), ("steps over 1 ms", res["latency_over_1ms"], "-"),
             ("output gap p50 [ms]", res["gap_ms_p50"], "5"), ("output gap max [ms]", res["gap_ms_max"], "<= 20"),

@@ -243,13 +243,29 @@ class SimulatorEmitter:
 
     LOOKAHEAD_BLOCKS = 3
 
-    def run(self, duration_s: float | None = None) -> None:
+    def run(self, duration_s: float | None = None, premake: bool = False) -> None:
         """Write frames and lines at their sensor times until ``duration_s`` or :meth:`stop`.
 
         The simulator makes its blocks a few ahead in a thread of its own: made on the
         spot, each block's first frame came late by the time to make it (several ms,
-        more on a busy machine), and a real IMU has no such gaps.
+        more on a busy machine), and a real IMU has no such gaps. With ``premake`` all
+        of ``duration_s`` is made before the first frame goes out, so that while
+        writing the emitter takes almost no CPU (benchmarks.latency: the sensors stand
+        for other machines).
         """
+        if premake:
+            if duration_s is None:
+                raise ValueError("premake needs duration_s")
+            made: queue.Queue = queue.Queue()
+            t_first = None
+            while not self._stop.is_set():
+                b = self.sim.next_block(self.block_s)
+                made.put(b)
+                t_first = float(b.t[0]) if t_first is None else t_first
+                if float(b.t[-1]) - t_first >= duration_s:
+                    break
+            self._write_blocks(made, duration_s)
+            return
         ahead: queue.Queue = queue.Queue(maxsize=self.LOOKAHEAD_BLOCKS)
         done = threading.Event()
 

@@ -155,3 +155,18 @@ def test_starboard_turn_signs(heel_gain: float) -> None:
     a_b = kin.C_nb[0].T @ kin.acc_n[0]
     beta, roll = -1.0 * r, kin.euler[0, 0]                         # default crab gain -1 s
     assert a_b[1] == pytest.approx(10.0 * r * np.cos(beta) * np.cos(roll), rel=1e-9)
+
+
+def test_emitter_premade_run_writes_each_frame_on_time() -> None:
+    """``SimulatorEmitter.run(premake=True)`` simulates first, then paces every frame at its sensor time."""
+    import time
+
+    from seapath.sources import SimulatorEmitter
+
+    stamps: list[float] = []
+    em = SimulatorEmitter(lambda b: stamps.append(time.monotonic()), None, speedup=1.0)
+    em.run(duration_s=0.5, premake=True)
+    gaps = np.diff(stamps)
+    assert 95 <= len(stamps) <= 115                          # 200 Hz for 0.5 s (and the last block's rest)
+    assert 0.4 <= stamps[-1] - stamps[0] <= 0.7
+    assert gaps.max() < 0.05, "a frame came late: premade blocks leave nothing to compute while writing"
