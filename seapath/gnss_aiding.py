@@ -334,12 +334,13 @@ class GnssAiding:
     def _post(self, kind: str, *payload: Any) -> None:
         self._outbox.append((kind, payload))
 
-    def settle(self) -> None:
-        """Apply what the smoother made of the batches sent (waits at most ``wait_s`` for each)."""
+    def settle(self, late: bool = True) -> None:
+        """Apply what the smoother made of the batches sent (waits at most ``wait_s`` for each),
+        and with ``late`` any answer that missed its wait and has come since."""
         while self._due:
             seq, t_sent = self._due.pop(0)
             self.apply(self.link.results(seq, self.wait_s), t_sent)
-        if getattr(self.link, "late_pending", False) and self.mru.t_prev is not None:
+        if late and getattr(self.link, "late_pending", False) and self.mru.t_prev is not None:
             # an answer that missed its wait: applied as soon as it is there (the next step,
             # live), not with the next batch a GNSS epoch later
             self.apply(self.link.results(-1, 0.0), self.mru.t_prev)

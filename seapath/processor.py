@@ -235,7 +235,7 @@ class Processor:
             if i1 > i0:
                 blocks.append(self._run_imu(imu.slice(i0, i1)))
                 i0 = i1
-            self.settle()
+            self._settle_inside()
             self._apply(ev)
         if i0 < n:
             blocks.append(self._run_imu(imu.slice(i0, n)))
@@ -288,6 +288,15 @@ class Processor:
         self.finish()
         if self.gnss is not None:
             self.gnss.settle()
+
+    def _settle_inside(self) -> None:
+        """:meth:`settle` before a segment or record inside :meth:`push`. With
+        :attr:`defer_motion` (the daemon) a late smoother answer is left for the
+        daemon's own settle() after the telegrams: applied here, it would sit between
+        a sample and its telegram."""
+        self.finish()
+        if self.gnss is not None:
+            self.gnss.settle(late=not self.defer_motion)
 
     def close(self) -> None:
         """Stop the smoother worker (if any); log its statistics."""
@@ -368,7 +377,7 @@ class Processor:
         return SolutionBlock.concat(blocks)
 
     def _run_segment(self, imu: ImuArrays) -> SolutionBlock:
-        self.settle()
+        self._settle_inside()
         mag = imu.mag if "magnetic" in self.aiding else None
         mb = self.mru.add_imu_block(imu.t, imu.dtheta, imu.dv, imu.temperature, mag)
         if self.gnss is not None:
