@@ -48,6 +48,7 @@ from .types import GnssFix, GnssVelocity, Heading
 Array = NDArray[np.float64]
 DEG = math.pi / 180.0
 UPDATE_TIMES_KEPT = 20000      # update durations kept for the percentiles (a day at 5 Hz would be 432 000)
+RATES_KEPT = 400               # IMU rates kept for the lever-arm rate fit (2 s at 200 Hz)
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,7 @@ class SmootherConfig:
     prior_accel_bias_mps2: float = 0.5e-3 * 9.81       # the factory residual (P13: tilt and bias trade off)
     prior_gyro_bias_rad_s: float = 0.02 * DEG
     max_state_interval_s: float = 1.0
+    lever_rate_window_s: float = 0.2                  # line fit of the gyro rate for w x L (see _rate_at)
     gate_sigma: float = 6.0
     huber_k: float = 2.0
     position_correlation_s: float = 60.0              # GNSS position error correlation time
@@ -112,6 +114,29 @@ class _Epoch:
     headings: list[Heading] = field(default_factory=list)
 
 
+def lever_velocity_b(w_ib_b: Array, R_n0b: Array, w_ie_n0: Array, lever_b: Array) -> Array:
+    """Velocity of the antenna over ground relative to the IMU, in body axes [m/s] (3,).
+
+    ``(w_ib - C_bn0 w_ie) x L``: the gyro senses the Earth rate as well, which does not move
+    the antenna over the ground (7.3e-5 rad/s on an 18 m arm: 1.3 mm/s, turning with heading).
+    """
+    return np.cross(w_ib_b - R_n0b.T @ w_ie_n0, lever_b)
+
+
+def _rotation_compensated(dtheta_b: Array, dv_b: Array) -> Array:
+    """Velocity increments (N, 3) in the body axes at the start of each interval [m/s].
+
+    gtsam's preintegration rotates each sample's specific force with the attitude at the
+    start of the interval (``v += R_k a dt``), while an integrating accelerometer's ``dv``
+    is summed in axes that turn by ``dtheta`` during it; the first-order rotation term of
+    the sculling integral, ``dv + 1/2 dtheta x dv``, puts it in the start axes. Left out,
+    the roll and pitch of a seaway appear as a tilt lagging by half a sample (0.0025 deg at
+    1 deg/s of roll and 200 Hz: 0.04 mg of false wave-frequency horizontal acceleration;
+    negligible at sea at 200 Hz, not at lower IMU rates or on a fast craft).
+    """
+    return dv_b + 0.5 * np.cross(dtheta_b, dv_b)
+
+
 class GnssSmoother:
     """Push-based fixed-lag smoother; see the module docstring."""
 
@@ -123,6 +148,8 @@ class GnssSmoother:
         self.t_state = -math.inf
         self.t_imu = -math.inf
         self.w_b = np.zeros(3)
+        self._rates: deque[tuple[float, Array]] = deque(maxlen=RATES_KEPT)   # (mid-interval time, rate)
+        self._w_ie_n0 = np.zeros(3)                  # Earth rate in n0 (set at the first fix)
         self.pim: gtsam.PreintegratedImuMeasurements | None = None
         self.bias = gtsam.imuBias.ConstantBias()
         self.nav: gtsam.NavState | None = None
@@ -170,7 +197,7 @@ class GnssSmoother:
         p.setGyroscopeCovariance(np.eye(3) * c.gyro_noise_rad_sqrt_s**2)
         p.setAccelerometerCovariance(np.eye(3) * c.accel_noise_mps_sqrt_s**2)
         p.setIntegrationCovariance(np.eye(3) * c.integration_sigma**2)
-        p.setOmegaCoriolis(earth.earth_rate_n(self.origin[0]))      # type: ignore[index]
+        p.setOmegaCoriolis(self._w_ie_n0)
         return p
 
     def _C_n0_n(self, lat: float, lon: float) -> Array:
@@ -188,23 +215,51 @@ class GnssSmoother:
     def add_imu(self, t: Array, dtheta_b: Array, dv_b: Array) -> list[SmootherEstimate]:
         """Compensated increments (N, 3) over (t_prev, t]; returns the estimates made meanwhile."""
         out: list[SmootherEstimate] = []
-        t_l = np.asarray(t, dtype=float)
+        t_a = np.asarray(t, dtype=float)
+        # per sample dt = t_i - t_imu (t_imu is the previous sample); the rates of the whole
+        # block in two divisions, the same operations as row by row (rows with dt <= 0 unused)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dts = np.diff(t_a, prepend=self.t_imu)
+            w_all, f_all = dtheta_b / dts[:, None], _rotation_compensated(dtheta_b, dv_b) / dts[:, None]
+        t_l, dt_l = t_a.tolist(), dts.tolist()
         i = 0
-        while i < t_l.size:
-            if self.pending is not None and t_l[i] > self.pending.t:
+        while i < len(t_l):
+            t_i = t_l[i]
+            if self.pending is not None and t_i > self.pending.t:
                 out.extend(self._close_epoch())
                 continue
-            if self.initialised and self.pending is None and t_l[i] - self.t_state > self.cfg.max_state_interval_s:
+            if self.initialised and self.pending is None and t_i - self.t_state > self.cfg.max_state_interval_s:
                 self.pending = _Epoch(self.t_imu)
                 continue
-            dt = t_l[i] - self.t_imu
+            dt = dt_l[i]
             if self.pim is not None and 0.0 < dt < 1.0:
-                w = dtheta_b[i] / dt
-                self.pim.integrateMeasurement(dv_b[i] / dt, w, dt)
-                self.w_b = w - self.bias.gyroscope()
-            self.t_imu = t_l[i]
+                w = w_all[i]
+                self.pim.integrateMeasurement(f_all[i], w, dt)
+                self._rates.append((t_i - 0.5 * dt, w))
+            self.t_imu = t_i
             i += 1
         return out
+
+    def _rate_at(self, t: float) -> Array:
+        """Bias-corrected body rate at ``t`` for the lever-arm velocity ``w x L`` [rad/s] (3,).
+
+        A straight line fitted to the interval-mean rates (each centred half a sample before its
+        time tag) of the last ``lever_rate_window_s``, evaluated at ``t``. The lever-arm velocity
+        is hull motion (wave periods of seconds); one sample's rate carries the gyro white noise
+        (0.15 deg/sqrt(h) at 200 Hz: 6e-4 rad/s, 9 mm/s on an 18 m arm, a third of a Doppler
+        velocity's sigma) and mount vibration, and lags by half a sample. Over 0.2 s (40 samples)
+        the line cuts the white noise to 0.32x and a 12 Hz vibration to 0.15x; it misses a 9 s
+        wave's rate by 0.16 % of its amplitude and a 5 s wave's by 0.5 %.
+        """
+        t_min = t - self.cfg.lever_rate_window_s
+        pts = [(tm, w) for tm, w in self._rates if t_min < tm <= t] or list(self._rates)[-1:]
+        if len(pts) < 3:
+            w = pts[-1][1] if pts else np.zeros(3)
+        else:
+            tau = np.array([p[0] for p in pts]) - t
+            A = np.column_stack([np.ones_like(tau), tau])
+            w = np.linalg.lstsq(A, np.array([p[1] for p in pts]), rcond=None)[0][0]
+        return w - self.bias.gyroscope()
 
     def _epoch(self, t: float) -> _Epoch:
         if self.pending is None or abs(self.pending.t - t) > 2e-3:
@@ -253,6 +308,7 @@ class GnssSmoother:
             return []
         fix = ep.fix
         self.origin = (fix.lat, fix.lon, fix.h)
+        self._w_ie_n0 = earth.earth_rate_n(fix.lat)
         C_nb, s_tilt, s_head = self._initial_attitude
         C_n0b = self._C_n0_n(fix.lat, fix.lon) @ C_nb
         p_imu = self._to_n0(fix.lat, fix.lon, fix.h) - C_n0b @ self.lever
@@ -299,7 +355,8 @@ class GnssSmoother:
         values.insert(V(j), pred.velocity())
         values.insert(B(j), self.bias)
         R = pred.pose().rotation().matrix()
-        u_b = np.cross(self.w_b, self.lever)
+        self.w_b = self._rate_at(t_j)
+        u_b = lever_velocity_b(self.w_b, R, self._w_ie_n0, self.lever)
         lat, lon, _ = self._to_lla(pred.pose().translation())
         C_n0_n = self._C_n0_n(lat, lon)                      # once per state: geodetic conversions cost
         self._add_fix_factor(graph, ep, j, pred, R, t_j)
