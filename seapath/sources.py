@@ -18,6 +18,7 @@ lines to file descriptors or sockets (e.g. a pseudo-terminal master), so
 """
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import os
@@ -264,6 +265,8 @@ class SimulatorEmitter:
                 t_first = float(b.t[0]) if t_first is None else t_first
                 if float(b.t[-1]) - t_first >= duration_s:
                     break
+            gc.collect()
+            gc.freeze()      # the made blocks are never scanned again: no long collection while writing
             self._write_blocks(made, duration_s)
             return
         ahead: queue.Queue = queue.Queue(maxsize=self.LOOKAHEAD_BLOCKS)
