@@ -52,7 +52,7 @@ from .health import SolutionHealth
 from .io.nmea_in import NmeaDecoder, NmeaGnssAssembler
 from .outputs import Publisher, check_section
 from .processor import Processor, Snapshot, SolutionBlock
-from .recording import NavStepper, input_specs
+from .recording import NavStepper, build_health, gnss_inputs, input_specs
 from .solution import DelayedWriter, SolutionWriter, delayed_path
 from .sources import LiveSource, SimulatorSource, SourceBlock
 from .zenoh_link import ZenohLink
@@ -156,18 +156,6 @@ class StepProbe:
             return self.t[:self.n].copy()
         i = self.n % k
         return np.concatenate([self.t[i + 1:], self.t[:i]])
-
-
-def build_health(cfg: config_mod.Config, clock: health_mod.Clock) -> SolutionHealth:
-    """The sensors' state machines: one per ``[[input]]`` (by name), or the simulator's four."""
-    if not cfg.input:
-        return health_mod.sensor_time_health(("gnss", "heading", "speedlog"), clock, health_mod.rules(cfg.health))
-    return health_mod.for_inputs(cfg.health, [(spec.name, spec.role) for spec in input_specs(cfg)], clock)
-
-
-def gnss_inputs(cfg: config_mod.Config) -> list[str]:
-    """Names of the inputs with role gnss."""
-    return [spec.name for spec in input_specs(cfg) if spec.role == "gnss"]
 
 
 def check_runtime(cfg: config_mod.Config) -> None:

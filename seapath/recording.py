@@ -75,6 +75,19 @@ def input_specs(cfg: config_mod.Config) -> list[InputSpec]:
             for i, s in enumerate(cfg.input)]
 
 
+def build_health(cfg: config_mod.Config, clock: health.Clock) -> health.SolutionHealth:
+    """The sensors' state machines: one per ``[[input]]`` (by name), or the simulator's four
+    (the daemon; a replay of a recording builds the same, on the recorded tick times)."""
+    if not cfg.input:
+        return health.sensor_time_health(("gnss", "heading", "speedlog"), clock, health.rules(cfg.health))
+    return health.for_inputs(cfg.health, [(spec.name, spec.role) for spec in input_specs(cfg)], clock)
+
+
+def gnss_inputs(cfg: config_mod.Config) -> list[str]:
+    """Names of the inputs with role gnss."""
+    return [spec.name for spec in input_specs(cfg) if spec.role == "gnss"]
+
+
 def config_record(cfg: config_mod.Config) -> dict[str, Any]:
     """The configuration as TOML-shaped data, with the calibration file made absolute."""
     data = {k: v for k, v in dataclasses.asdict(cfg).items() if k != "path"}
@@ -338,10 +351,9 @@ def replay_recording(directory: str | Path, solution_path: str | Path,
     report = RecordingReport()
     start = time.perf_counter()
     t_tick = [math.nan]
-    specs = input_specs(cfg)
-    states = health.for_inputs(cfg.health, [(sp.name, sp.role) for sp in specs], lambda: t_tick[0])
-    feed = health.PipelineFeed(states, [sp.name for sp in specs if sp.role == "gnss"])
-    names = [sp.name for sp in specs]
+    states = build_health(cfg, lambda: t_tick[0])
+    feed = health.PipelineFeed(states, gnss_inputs(cfg))
+    names = [sp.name for sp in input_specs(cfg)]
     with SolutionWriter(solution_path) as out:
         for t_tick[0], chunks in rec.ticks():
             step = pipeline.step(chunks)
