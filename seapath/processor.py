@@ -235,7 +235,7 @@ class Processor:
             if i1 > i0:
                 blocks.append(self._run_imu(imu.slice(i0, i1)))
                 i0 = i1
-            self._settle_inside()
+            self.settle(late=not self.defer_motion)
             self._apply(ev)
         if i0 < n:
             blocks.append(self._run_imu(imu.slice(i0, n)))
@@ -282,21 +282,17 @@ class Processor:
         for key, value in snapshot_values(block.motion).items():
             setattr(self.snapshot, key, value)
 
-    def settle(self) -> None:
+    def settle(self, late: bool = True) -> None:
         """Apply the smoother's answer to the last IMU segment (the daemon calls it after writing
-        that segment's telegrams; otherwise it happens before the next segment or record)."""
-        self.finish()
-        if self.gnss is not None:
-            self.gnss.settle()
+        that segment's telegrams; otherwise it happens before the next segment or record).
 
-    def _settle_inside(self) -> None:
-        """:meth:`settle` before a segment or record inside :meth:`push`. With
-        :attr:`defer_motion` (the daemon) a late smoother answer is left for the
-        daemon's own settle() after the telegrams: applied here, it would sit between
-        a sample and its telegram."""
+        ``late``: also an answer that missed its wait and has come since. Inside
+        :meth:`push` the daemon's (:attr:`defer_motion`) leave that to its own settle
+        after the telegrams: applied there, it would sit between a sample and its telegram.
+        """
         self.finish()
         if self.gnss is not None:
-            self.gnss.settle(late=not self.defer_motion)
+            self.gnss.settle(late=late)
 
     def close(self) -> None:
         """Stop the smoother worker (if any); log its statistics."""
@@ -377,7 +373,7 @@ class Processor:
         return SolutionBlock.concat(blocks)
 
     def _run_segment(self, imu: ImuArrays) -> SolutionBlock:
-        self._settle_inside()
+        self.settle(late=not self.defer_motion)
         mag = imu.mag if "magnetic" in self.aiding else None
         mb = self.mru.add_imu_block(imu.t, imu.dtheta, imu.dv, imu.temperature, mag)
         if self.gnss is not None:
