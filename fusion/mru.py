@@ -44,6 +44,7 @@ from numpy.typing import NDArray
 from . import earth
 from .calibration import ImuCalibration
 from .gyro_kf import GyroErrorKf, GyroKfNoise
+from .mru_block import BlockBuilder, MruBlock
 from .rotation import quat_to_dcm
 from .strapdown import (Quat, Vec, attitude_update, coning_rotation, cross, euler_to_quat, exp_series,
                         qmul, qnormalize, quat_to_euler, rotate, sculling_dv)
@@ -94,22 +95,6 @@ class MruConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"MruConfig.{name} must be a positive finite number, found {v!r}")
-
-
-@dataclass
-class MruBlock:
-    """Outputs of one block of IMU samples (arrays of length N; nan while levelling)."""
-
-    t: Array
-    roll: Array
-    pitch: Array
-    heading: Array
-    rate_b: Array         # (N, 3) compensated body rate omega_ib_b [rad/s]
-    f_n: Array            # (N, 3) specific force at the IMU in n [m/s^2]
-    a_down: Array         # (N,) vertical kinematic acceleration at the IMU, + down [m/s^2]
-    status: list[str]
-    dtheta_b: Array | None = None   # (N, 3) a-priori compensated increments (eq. 2), before run-time bias
-    dv_b: Array | None = None
 
 
 class _SpeedLogState:
@@ -272,7 +257,7 @@ class Mru:
             mag_s = np.asarray(mag_s, dtype=float)
             if np.isfinite(mag_s).any():
                 mag_b = self.cfg.calibration.mag.compensate(mag_s, temp).tolist()
-        out = _BlockBuilder(n)
+        out = BlockBuilder(n)
         dth_l, dv_l, t_l = dth.tolist(), dv.tolist(), t.tolist()
         for i in range(n):
             self._kf_can_wait = i == n - 1
@@ -283,7 +268,7 @@ class Mru:
         return block
 
     def _step(self, t: float, dth: list[float], dv: list[float], mag: list[float] | None,
-              out: "_BlockBuilder") -> None:
+              out: "BlockBuilder") -> None:
         self.counters["imu_samples"] += 1
         if self.t_prev is None:
             self.t0 = self.t_prev = t
@@ -591,27 +576,3 @@ class Mru:
 
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-class _BlockBuilder:
-    """Collects per-sample outputs in lists (cheap) and turns them into arrays once."""
-
-    _NAN3 = (math.nan, math.nan, math.nan)
-
-    def __init__(self, n: int) -> None:
-        self.rows: list[tuple] = []
-        self.status: list[str] = []
-
-    def add(self, roll: float, pitch: float, heading: float, w_b: Vec, f_n: Vec, a_down: float,
-            status: str) -> None:
-        self.rows.append((roll, pitch, heading, *w_b, *f_n, a_down))
-        self.status.append(status)
-
-    def nan(self, status: str, w_b: Vec = _NAN3, f_n: Vec = _NAN3) -> None:
-        self.rows.append((math.nan, math.nan, math.nan, *w_b, *f_n, math.nan))
-        self.status.append(status)
-
-    def build(self, t: Array) -> MruBlock:
-        a = np.array(self.rows, dtype=float).reshape(-1, 10)
-        return MruBlock(t=t, roll=a[:, 0], pitch=a[:, 1], heading=a[:, 2], rate_b=a[:, 3:6],
-                        f_n=a[:, 6:9], a_down=a[:, 9], status=self.status)
