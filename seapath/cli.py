@@ -76,6 +76,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--config", help="TOML configuration file")
     rp.add_argument("--solution", required=True, help="output solution CSV")
     rp.add_argument("--no-progress", action="store_true", help="no progress bar")
+    rp.add_argument("--one-process", action="store_true",
+                    help="heave, motion and the CSV in this process (default: a second one for long inputs "
+                         "on two or more cores; the same bytes)")
 
     c = sub.add_parser("check-config", help="validate a configuration file and print the effective values")
     c.add_argument("file")
@@ -167,7 +170,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         raise SeapathError("replay: expected --imu FILE (or --recording DIR)")
     cfg = config.load(args.config)
     rep = run_replay(ReplayInputs(args.imu, args.nmea, args.gnss, args.gnss_vel), args.solution, cfg,
-                     aiding=args.aiding, lever_arm_antenna=args.lever_arm_antenna, progress=not args.no_progress)
+                     aiding=args.aiding, lever_arm_antenna=args.lever_arm_antenna, progress=not args.no_progress,
+                     pipeline=False if args.one_process else None)
     err = sys.stderr
     err.write(f"replayed {rep.samples} IMU samples, {rep.duration_s:.1f} s of data in {rep.wall_s:.2f} s "
               f"({rep.realtime_factor:.0f}x real time)\n")

@@ -100,3 +100,14 @@ def test_the_command_fails_clearly_when_the_worker_cannot_write(tmp_path: Path) 
                         str(tmp_path / "taken")], capture_output=True, text=True, timeout=300)
     assert r.returncode == 2, r.stderr
     assert "solution worker" in r.stderr and "IsADirectoryError" in r.stderr
+
+
+def test_one_process_flag_keeps_the_chain_in_the_command(tmp_path: Path) -> None:
+    """``--one-process``: the same failure is the main process's own, no worker involved."""
+    info = dataset.write_dataset(tmp_path, "transit", PIPELINE_MIN_SAMPLES / 200.0 + 5.0, seed=2)
+    (tmp_path / "taken").mkdir()
+    r = subprocess.run([sys.executable, "-m", "seapath", "replay", "--imu", str(info.files["imu.txt"]),
+                        "--nmea", str(info.files["nmea.txt"]), "--no-progress", "--one-process", "--solution",
+                        str(tmp_path / "taken")], capture_output=True, text=True, timeout=300)
+    assert r.returncode != 0 and "solution worker" not in r.stderr, r.stderr
+    assert "taken" in r.stderr
