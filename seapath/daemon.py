@@ -128,6 +128,10 @@ class LatencyStats:
                 "input_gaps_over_20ms": self.input_gaps_over_20ms}
 
 
+def _no_mark(phase: int, now: float | None = None) -> None:
+    """:meth:`StepProbe.mark` when no probe is set."""
+
+
 class StepProbe:
     """Host times of the phases of each live loop step, to find where a late telegram lost its time.
 
@@ -411,7 +415,7 @@ class _Loop:
         d, source, proc, probe = self.d, self.source, self.proc, self.d.probe
         if source.live:
             source.wait(WATCHDOG_S)
-        mark = probe.mark if probe is not None else (lambda phase, now=None: None)
+        mark = probe.mark if probe is not None else _no_mark
         mark(1)
         block = source.next_block()
         events = list(block.records)
