@@ -148,24 +148,44 @@ class InputPipeline:
         self.mag_hold_s = mag_hold_s
         self._mag: tuple[float, tuple[float, float, float]] | None = None
         self.counts: Counter[str] = Counter()
+        self._held: list[tuple[int, Chunk]] = []      # text and PPS chunks of a step(defer_text=True)
 
     @property
     def imu_clock(self) -> ClockOffset:
         return self.inputs[self.imu_index].clock  # type: ignore[union-attr]
 
-    def step(self, chunks: Iterable[tuple[int, Chunk]]) -> StepOutput:
-        """Consume chunks in the given order; return the IMU samples and records they complete."""
+    def step(self, chunks: Iterable[tuple[int, Chunk]], defer_text: bool = False) -> StepOutput:
+        """Consume chunks in the given order; return the IMU samples and records they complete.
+
+        ``defer_text``: consume only the frame inputs' chunks now and hold the others
+        (NMEA lines, 1PPS) for :meth:`step_text`, which the daemon calls after the
+        step's telegrams; a replay of its recording makes the same two calls.
+        """
         samples: list[Any] = []
         records: list[Any] = []
         for index, chunk in chunks:
             inp = self.inputs[index]
             if isinstance(inp, _FrameInput):
                 self._frames(inp, chunk, samples)
-            elif chunk.kind == PPS:
-                self._pps(inp, chunk)
-            elif chunk.kind == DATA:
-                self._lines(inp, chunk, records)
+            elif defer_text:
+                self._held.append((index, chunk))
+            else:
+                self._text(inp, chunk, records)
         return StepOutput(self._block(samples), records)
+
+    def step_text(self) -> list[Any]:
+        """The records of the chunks held by the last ``step(..., defer_text=True)``, in their order."""
+        records: list[Any] = []
+        held, self._held = self._held, []
+        for index, chunk in held:
+            self._text(self.inputs[index], chunk, records)
+        return records
+
+    def _text(self, inp: Any, chunk: Chunk, records: list[Any]) -> None:
+        if chunk.kind == PPS:
+            self._pps(inp, chunk)
+        elif chunk.kind == DATA:
+            self._lines(inp, chunk, records)
 
     # ---------------------------------------------------------------- IMU frames
     def _frames(self, inp: _FrameInput, chunk: Chunk, samples: list[Any]) -> None:

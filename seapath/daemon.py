@@ -433,7 +433,8 @@ class _Loop:
             self._wall_last_imu = time.monotonic()
         self._publish(s, block, have_imu)
         mark(4)
-        proc.settle()                     # the rest of the block and the smoother's answer, after the telegrams
+        proc.add_events(source.records_after_telegrams())   # live NMEA, decoded now (processor doc)
+        proc.settle()                     # the rest of the block, records, the smoother's answer: after the telegrams
         mark(5)
         if sol is not None:
             sol.health = [s.health] * sol.t.size

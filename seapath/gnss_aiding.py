@@ -12,9 +12,12 @@ smoother therefore runs behind a link with two transports of one interface:
 
 Messages travel in batches, one round trip per GNSS epoch (and per 0.25 s of
 IMU in an outage), not one per IMU sample: :meth:`GnssAiding.on_imu` says when.
-The answer to a batch is applied by :meth:`GnssAiding.settle`, which the
-processor calls before the next IMU segment or record and the daemon calls
-right after writing the segment's telegrams.
+A batch is sent, and its answer applied, by :meth:`GnssAiding.settle`, which the
+processor calls before the next IMU segment and the daemon calls right after
+writing the segment's telegrams. The processor hands a record over after the
+first IMU sample at or after its time; its message is put back among the queued
+IMU increments in time order (:meth:`GnssAiding._post_at`), so the smoother sees
+the same sequence either way.
 
 Feedback (the paper's Seapath extension): for each online estimate at epoch
 ``t_k`` the attitude error ``eps = Log(C_sm C_mru(t_k)^T)`` (the MRU attitude at
@@ -254,6 +257,9 @@ class _AttitudeHistory:
         return None
 
 
+_RECORDS = ("fix", "vel", "heading")     # the messages that make an epoch's state
+
+
 class GnssAiding:
     """Feeds the smoother from the processor and applies its estimates (see module doc)."""
 
@@ -270,6 +276,8 @@ class GnssAiding:
         self._outbox: list[tuple[str, tuple]] = []      # messages for the smoother's next batch
         self._t_batch0: float | None = None             # first IMU epoch in the outbox
         self._epoch_waiting = False                     # a GNSS record is in the outbox
+        self._ready = False                             # the outbox is a batch: settle() sends it
+        self._t_posted = -math.inf                      # the last IMU epoch in the outbox
         self._due: list[tuple[int, float]] = []         # (batch, its last IMU epoch) awaiting settle()
         self.wait_s = 0.02          # how long to wait for the smoother's answer (median 0.7 ms, p99 6.5 ms)
         self._t_tilt = -math.inf
@@ -309,6 +317,7 @@ class GnssAiding:
             self._post("init", quat_to_dcm(self.mru.q), max(float(max(sig[0], sig[1])), 0.5 * DEG), s_head)
             self._initialised, self._t_init = True, float(t[-1])
         self._post("imu", np.asarray(t), np.asarray(mb.dtheta_b), np.asarray(mb.dv_b))
+        self._t_posted = float(t[-1])
         if self._t_batch0 is None:
             self._t_batch0 = float(t[0])
         if t[-1] - self._t_tilt >= 1.0 and t[-1] > self.mru.external_until:
@@ -318,25 +327,59 @@ class GnssAiding:
             self._t_tilt = float(t[-1])
         # Messages go to the smoother in batches, one round trip each: a batch ends with the
         # first IMU segment after a GNSS record (it makes the epoch's state: an estimate comes
-        # back), or after BATCH_S of IMU. Its answer is applied after that segment and before
-        # anything else reaches the core (settle(); the daemon first writes the segment's
-        # telegrams, so the wait for the smoother process, at most wait_s, is not on the
-        # sample-to-telegram path). The boundaries depend on the data only, so a recording
-        # replays to the same bytes; a late answer is applied when it comes, counted. Applying
-        # an answer a block later was measured to destabilise the feedback (circle: roll 0.028 ->
-        # 0.08 deg, growing); see ARCHITECTURE.md.
+        # back), or after BATCH_S of IMU. It is sent and its answer applied after that segment
+        # and before anything else reaches the core (settle(); the daemon first writes the
+        # segment's telegrams, so neither the hand-over nor the wait for the smoother process,
+        # at most wait_s, is on the sample-to-telegram path). The boundaries depend on the data
+        # only, so a recording replays to the same bytes; a late answer is applied when it
+        # comes, counted. Applying an answer a block later was measured to destabilise the
+        # feedback (circle: roll 0.028 -> 0.08 deg, growing); see ARCHITECTURE.md.
         if self._epoch_waiting or t[-1] - self._t_batch0 >= self.BATCH_S:
-            self._seq += 1
-            self.link.send("batch", self._seq, self._outbox)
-            self._due.append((self._seq, float(t[-1])))
-            self._outbox, self._t_batch0, self._epoch_waiting = [], None, False
+            self._ready = True
 
     def _post(self, kind: str, *payload: Any) -> None:
         self._outbox.append((kind, payload))
 
+    def _post_at(self, t: float, kind: str, *payload: Any) -> None:
+        """A GNSS record's message, in time order among the IMU increments in the outbox.
+
+        The processor hands records over after the first sample at or after their time, so
+        increments past ``t`` can only be in the outbox's last IMU message: it is split there.
+        A record older than that whole message goes before it (a late record: the smoother
+        dates its epoch at the next IMU sample either way). Increments past ``t`` in the outbox
+        make it a batch, as a record before them would have.
+        """
+        if t >= self._t_posted or not self._outbox:
+            self._post(kind, *payload)
+            self._epoch_waiting = True
+            return
+        j = max((i for i, (k, _) in enumerate(self._outbox) if k == "imu"), default=None)
+        if j is None:
+            self._post(kind, *payload)
+            self._epoch_waiting = True
+            return
+        t_imu, dtheta, dv = self._outbox[j][1]
+        m = int(np.searchsorted(t_imu, t, side="right"))
+        parts: list[tuple[str, tuple]] = [("imu", (t_imu[:m], dtheta[:m], dv[:m]))] if m else []
+        parts += [(kind, payload), ("imu", (t_imu[m:], dtheta[m:], dv[m:]))]
+        self._outbox[j:j + 1] = parts
+        self._ready = True
+
+    def _send(self) -> None:
+        # a record after the batch's last increments still waits for the next IMU segment
+        last_imu = max((i for i, (k, _) in enumerate(self._outbox) if k == "imu"), default=-1)
+        waiting = any(k in _RECORDS for k, _ in self._outbox[last_imu + 1:])
+        self._seq += 1
+        self.link.send("batch", self._seq, self._outbox)
+        self._due.append((self._seq, self._t_posted))
+        self._outbox, self._t_batch0, self._epoch_waiting, self._ready = [], None, waiting, False
+
     def settle(self, late: bool = True) -> None:
-        """Apply what the smoother made of the batches sent (waits at most ``wait_s`` for each),
-        and with ``late`` any answer that missed its wait and has come since."""
+        """Send the batch that is complete; apply what the smoother made of the batches sent
+        (waits at most ``wait_s`` for each), and with ``late`` any answer that missed its wait
+        and has come since."""
+        if self._ready:
+            self._send()
         while self._due:
             seq, t_sent = self._due.pop(0)
             self.apply(self.link.results(seq, self.wait_s), t_sent)
@@ -346,12 +389,10 @@ class GnssAiding:
             self.apply(self.link.results(-1, 0.0), self.mru.t_prev)
 
     def on_fix(self, fix: GnssFix) -> None:
-        self._post("fix", fix)
-        self._epoch_waiting = True
+        self._post_at(fix.t, "fix", fix)
 
     def on_velocity(self, v: GnssVelocity) -> None:
-        self._post("vel", v)
-        self._epoch_waiting = True
+        self._post_at(v.t, "vel", v)
 
     def on_course(self, c: CourseOverGround) -> None:
         """RMC/VTG: a horizontal velocity (no vertical component)."""
@@ -360,8 +401,7 @@ class GnssAiding:
             self.on_velocity(GnssVelocity(c.t, v))
 
     def on_heading(self, h: Heading) -> None:
-        self._post("heading", h)
-        self._epoch_waiting = True
+        self._post_at(h.t, "heading", h)
 
     # ---------------------------------------------------------------- feedback
     def apply(self, estimates: list[SmootherEstimate], t_now: float) -> None:

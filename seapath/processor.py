@@ -4,8 +4,17 @@ Problem: IMU samples arrive in blocks (a serial read, a simulator block, a chunk
 of a file) and aiding measurements (GNSS, heading, speed log) arrive as typed
 records with their own time stamps. Both must meet the MRU core in time order so
 that the live daemon and a replay give the same answer. The processor splits
-each IMU block at the aiding epochs, applies each record after the IMU samples
-up to its time, and keeps records newer than the block for the next call.
+each IMU block at the aiding epochs, applies each record after the first IMU
+sample at or after its time, and keeps records newer than the block for the next
+call.
+
+A record is applied at the next :meth:`Processor.settle` after that sample: the
+one at the start of the next segment, or, in the daemon, the one after the
+sample's telegrams, so that no record's work (nor the NMEA decoding, nor the
+smoother hand-over) sits between a sample and its telegram. Its message to the
+smoother is put back in time order among the IMU increments already queued
+(:meth:`GnssAiding.on_fix`), so the smoother sees the same sequence as if the
+record had come before that sample.
 """
 from __future__ import annotations
 
@@ -203,6 +212,8 @@ class Processor:
                                    cfg.aiding.dead_reckoning_limit_s)
         self.nav.geoid_sep_m = cfg.aiding.geoid_separation_m
         self._pending: list[tuple[float, int, Any]] = []
+        self._after: list[Any] = []        # records due after the last sample run: applied by settle()
+        self._t_last = -math.inf           # the last IMU sample run
         self._seq = 0
         self.utc_offset = math.nan
         self.snapshot = Snapshot()
@@ -223,20 +234,16 @@ class Processor:
     # ---------------------------------------------------------------- public
     def push(self, imu: ImuArrays, events: Iterable[Any] = ()) -> SolutionBlock:
         """Process a block of IMU samples and the aiding records (anything with a ``t``)."""
-        for ev in events:
-            self._pending.append((float(ev.t), self._seq, ev))
-            self._seq += 1
-        self._pending.sort(key=lambda x: (x[0], x[1]))
+        self.add_events(events)
         blocks: list[SolutionBlock] = []
         i0, n = 0, imu.t.size
         while self._pending and n and self._pending[0][0] <= imu.t[-1]:
             t_ev, _, ev = self._pending.pop(0)
-            i1 = int(np.searchsorted(imu.t, t_ev, side="right"))
+            i1 = min(n, int(np.searchsorted(imu.t, t_ev, side="left")) + 1)    # through the first sample >= t_ev
             if i1 > i0:
                 blocks.append(self._run_imu(imu.slice(i0, i1)))
                 i0 = i1
-            self.settle(late=not self.defer_motion)
-            self._apply(ev)
+            self._after.append(ev)
         if i0 < n:
             blocks.append(self._run_imu(imu.slice(i0, n)))
         if not blocks:
@@ -245,6 +252,15 @@ class Processor:
             return blocks[0]
         self.finish()
         return SolutionBlock.concat(blocks)
+
+    def add_events(self, events: Iterable[Any]) -> None:
+        """Records (anything with a ``t``) that came without IMU samples, e.g. decoded after
+        the telegrams: applied after the first sample at or after their time (module doc),
+        those already passed by the next :meth:`settle`."""
+        for ev in events:
+            self._pending.append((float(ev.t), self._seq, ev))
+            self._seq += 1
+        self._pending.sort(key=lambda x: (x[0], x[1]))
 
     def export_motion(self) -> None:
         """From now on leave the downstream chain (:class:`MotionChain`) to the caller.
@@ -291,8 +307,15 @@ class Processor:
         after the telegrams: applied there, it would sit between a sample and its telegram.
         """
         self.finish()
+        while self._pending and self._pending[0][0] <= self._t_last:
+            self._after.append(self._pending.pop(0)[2])
+        records, self._after = self._after, []
         if self.gnss is not None:
-            self.gnss.settle(late=late)
+            for ev in records:
+                self._to_smoother(ev)
+            self.gnss.settle(late=late)       # sends the batch with them, applies the answers due
+        for ev in records:
+            self._apply(ev, smoother=False)
 
     def close(self) -> None:
         """Stop the smoother worker (if any); log its statistics."""
@@ -308,14 +331,33 @@ class Processor:
             self._apply(self._pending.pop(0)[2])
 
     # ---------------------------------------------------------------- events
-    def _apply(self, ev: Any) -> None:
-        self.counters["events"] += 1
+    def _used(self, ev: Any) -> bool:
         kind = self._aiding_of.get(type(ev))
-        handler = self._handlers.get(type(ev))
-        if handler is None or (kind is not None and kind not in self.aiding):
+        return type(ev) in self._handlers and (kind is None or kind in self.aiding)
+
+    def _to_smoother(self, ev: Any) -> None:
+        """The smoother's part of a record (before the answers due are applied, as its effects here)."""
+        assert self.gnss is not None
+        if not self._used(ev):
+            return
+        if isinstance(ev, GnssFix):
+            self.gnss.on_fix(ev)
+        elif isinstance(ev, GnssVelocity):
+            self.gnss.on_velocity(ev)
+        elif isinstance(ev, CourseOverGround):
+            self.gnss.on_course(ev)
+        elif isinstance(ev, Heading) and not ev.source.startswith(("HE", "HC", "HN")):   # GNSS heading only
+            self.gnss.on_heading(ev)
+
+    def _apply(self, ev: Any, smoother: bool = True) -> None:
+        """A record's effects on the MRU and the position tracker (and, with ``smoother``, its part there)."""
+        self.counters["events"] += 1
+        if not self._used(ev):
             self.counters["events_unused"] += 1
             return
-        handler(ev)
+        if smoother and self.gnss is not None:
+            self._to_smoother(ev)
+        self._handlers[type(ev)](ev)
 
     def _C_nb(self) -> Array | None:
         if not self.mru.levelled:
@@ -323,28 +365,20 @@ class Processor:
         return quat_to_dcm(self.mru.q)
 
     def _on_fix(self, fix: GnssFix) -> None:
-        if self.gnss is not None:
-            self.gnss.on_fix(fix)
         self.nav.add_fix(fix, self._C_nb())
         self.mru.set_position(fix.lat, fix.h)
 
     def _on_velocity(self, v: GnssVelocity) -> None:
-        if self.gnss is not None:
-            self.gnss.on_velocity(v)
         self.nav.add_velocity(v, self._C_nb(), self._last_rate_b)
         self.mru.set_velocity(tuple(self.nav.vel_n))
 
     def _on_course(self, c: CourseOverGround) -> None:
-        if self.gnss is not None:
-            self.gnss.on_course(c)
         self.nav.add_course(c)
         self.mru.add_course(c)
         if self.nav.vel_known:
             self.mru.set_velocity(tuple(self.nav.vel_n))
 
     def _on_heading(self, h: Heading) -> None:
-        if self.gnss is not None and not h.source.startswith(("HE", "HC", "HN")):   # GNSS heading only
-            self.gnss.on_heading(h)
         self.mru.add_heading(h)
 
     def _on_speedlog(self, s: SpeedLog) -> None:
@@ -378,6 +412,8 @@ class Processor:
         mb = self.mru.add_imu_block(imu.t, imu.dtheta, imu.dv, imu.temperature, mag)
         if self.gnss is not None:
             self.gnss.on_imu(imu.t, mb)
+        if imu.t.size:
+            self._t_last = float(imu.t[-1])
         nb = self.nav.propagate(imu.t, self.mru.euler()[2] if self.mru.levelled else math.nan)
         if not self.nav.gnss_ok(float(imu.t[-1])) and nb.quality.size and nb.quality[-1] == QUALITY_DR:
             self.mru.set_velocity(tuple(self.nav.vel_n))

@@ -356,13 +356,14 @@ def replay_recording(directory: str | Path, solution_path: str | Path,
     names = [sp.name for sp in input_specs(cfg)]
     with SolutionWriter(solution_path) as out:
         for t_tick[0], chunks in rec.ticks():
-            step = pipeline.step(chunks)
+            step = pipeline.step(chunks, defer_text=True)       # as LiveSource.next_block
             feed.step(t_tick[0], pipeline.activity(), health.last_arrivals(chunks, names),
                       proc.gnss.counters.get("smoother_unhealthy", 0) if proc.gnss is not None else 0)
             sol = stepper.push(imu_arrays(step.imu), step.records)
             report.ticks += 1
             state = states.evaluate(proc.snapshot.status)
-            proc.settle()                    # as the daemon: after the step's telegrams
+            proc.add_events(pipeline.step_text())   # as the daemon: after the step's telegrams
+            proc.settle()
             if sol is not None:
                 sol.health = [state] * sol.t.size
                 out.write(sol)

@@ -85,6 +85,10 @@ class SimulatorSource:
         b = self.sim.next_block(self.block_s)
         return SourceBlock(ImuArrays(b.t, b.dtheta, b.dv, b.temperature, b.mag), b.nmea)
 
+    def records_after_telegrams(self) -> list[Any]:
+        """Nothing: the simulator's lines come with its block (decoded before the push)."""
+        return []
+
     def health(self) -> dict[str, Any]:
         return {}
 
@@ -168,13 +172,21 @@ class LiveSource:
         chunks = [(i, c) for i, r in enumerate(self.readers) for c in r.drain()]
         if self.recorder is not None:
             self.recorder.write_tick(now, chunks)
-        out = self.pipeline.step(chunks)
+        out = self.pipeline.step(chunks, defer_text=True)   # NMEA: records_after_telegrams()
         self.steps += 1
         imu = self.pipeline.imu_index
         t_rx = min((c.t_rx for i, c in chunks if i == imu and c.kind == DATA), default=float("nan"))
         self.t_step = now
         last = last_arrivals(chunks, [r.name for r in self.readers])
         return SourceBlock(imu_arrays(out.imu), [], out.records, t_rx, last)
+
+    def records_after_telegrams(self) -> list[Any]:
+        """The records of the NMEA inputs' chunks drained by the last :meth:`next_block`.
+
+        Decoded after the step's telegrams: a GNSS epoch's lines (0.3 ms of decoding)
+        come with an IMU sample, and the sample's telegram need not wait for them.
+        """
+        return self.pipeline.step_text()
 
     def health(self) -> dict[str, Any]:
         decoded = self.pipeline.health()
