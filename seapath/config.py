@@ -215,9 +215,10 @@ class SmootherSection:
     huber_k: float = _key(2.0, 0.5, 20.0, doc="Huber kernel threshold on the whitened error")
     gnss_position_correlation_s: float = _key(60.0, 0.0, 3600.0, doc="GNSS position error correlation time; "
                                               "fixes are de-weighted by sqrt(2 tau rate)")
-    result_wait_ms: float = _key(4.0, 0.0, 1000.0, doc="live: how long the loop waits for the smoother process's "
-                                 "answer after writing the telegrams (a later one is applied when it comes, "
-                                 "counted late_results; a recording then replays slightly differently)")
+    result_wait_ms: float = _key(0.0, 0.0, 1000.0, doc="live: how long the loop waits for the smoother process's "
+                                 "answer after writing the telegrams; 0: never, the answer is applied at the "
+                                 "first step after it comes (counted late_results; a recording then replays "
+                                 "slightly differently)")
     result_wait_yields: bool = _key(True, doc="live: the next IMU sample ends that wait early, so that it never "
                                     "waits behind the smoother; false: always wait up to result_wait_ms (with a "
                                     "long wait a recording replays to the same bytes)")
