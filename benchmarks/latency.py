@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import math
 import os
 import socket
 import subprocess
@@ -69,14 +70,19 @@ while True:
 """
 
 EMITTER = """
-import socket, sys
+import socket, sys, time
+import numpy as np
 from seapath.sources import SimulatorEmitter
 imu_port, nmea_port, duration = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-def imu(b): s.sendto(b, ("127.0.0.1", imu_port))
+sent = []
+def imu(b):
+    s.sendto(b, ("127.0.0.1", imu_port))
+    sent.append(time.monotonic())
 def nmea(b): s.sendto(b, ("127.0.0.1", nmea_port))
 # all of the run is simulated first: while sending, the sensors' stand-in takes almost no CPU
 SimulatorEmitter(imu, nmea, scenario=sys.argv[4], speedup=1.0).run(duration_s=duration, premake=True)
+np.save(sys.argv[5], np.array(sent))      # when each frame left: the sender's own gaps
 """
 
 
@@ -106,6 +112,34 @@ def service_config(tmp: Path, imu_port: int, nmea_port: int, out_port: int, zeno
         "smoother": {"enabled": smoother},
         "log": {"directory": str(tmp / "logs"), "status_interval_s": 3600.0},
     })
+
+
+def output_gaps(rows: np.ndarray, sent: np.ndarray, limit_s: float = 0.020) -> dict:
+    """Output gaps over ``limit_s`` and how many of them the sensors' stand-in made itself.
+
+    The probe's write times of the IMU steps against the host times at which the
+    emitter sent its frames (the same monotonic clock): a gap is the sender's when,
+    between the last frame sent before the gap began and the first one after it
+    ended, the emitter itself sent nothing for more than ``limit_s``.
+    """
+    rx, wrote = rows[:, 0], rows[:, 4]
+    w = wrote[np.isfinite(rx) & np.isfinite(wrote)]
+    gaps = np.diff(w)
+    sent = np.sort(sent)
+    sender_gaps = np.diff(sent)
+    own, by_sender = [], 0
+    for i in np.flatnonzero(gaps > limit_s):
+        lo = max(int(np.searchsorted(sent, w[i], side="right")) - 1, 0)
+        hi = int(np.searchsorted(sent, w[i + 1], side="left"))
+        seg = sent[lo:hi + 1]
+        if seg.size >= 2 and np.diff(seg).max() > limit_s:
+            by_sender += 1
+        else:
+            own.append(float(gaps[i] * 1e3))
+    return {"gaps_over_20ms": int((gaps > limit_s).sum()), "made_by_sender": by_sender,
+            "daemon_own": len(own), "daemon_own_ms": own,
+            "sender_gap_ms_max": float(sender_gaps.max() * 1e3) if sender_gaps.size else math.nan,
+            "sender_gaps_over_20ms": int((sender_gaps > limit_s).sum())}
 
 
 def late_steps(rows: np.ndarray, limit_s: float = 1e-3) -> dict:
@@ -160,8 +194,9 @@ def run(duration_s: float, scenario: str = "transit", zenoh: bool = True, smooth
     # the simulator stands for the sensors and the console for a client on the bridge: on a vessel they
     # are other machines, here they share the 2 cores, so they run as SCHED_IDLE (other_machine)
     # the sensors' stand-in sends at normal priority (an IMU sends on time), its simulation made beforehand
+    sent_path = tmp / "sent.npy"
     emitter = subprocess.Popen([sys.executable, "-c", EMITTER, str(imu_port), str(nmea_port), str(duration_s),
-                                scenario], env=env)
+                                scenario, str(sent_path)], env=env)
     console = subprocess.Popen([sys.executable, "-m", "seapath", "console", "--connect",
                                 f"tcp/127.0.0.1:{zenoh_port}"], stdout=subprocess.DEVNULL,
                                stderr=subprocess.DEVNULL, env=env, preexec_fn=other_machine)
@@ -177,6 +212,8 @@ def run(duration_s: float, scenario: str = "transit", zenoh: bool = True, smooth
         received = [int((sink.communicate(timeout=10)[0] or "0").split()[-1] or 0)]
     summary = daemon.latency.summary()
     summary["late_steps"] = late_steps(daemon.probe.rows())
+    summary["output_gaps"] = output_gaps(daemon.probe.rows(), np.load(sent_path) if sent_path.exists()
+                                         else np.zeros(0))
     smoother = daemon.health.get("states", {})
     zen = daemon.health.get("zenoh", {})
     return {"scenario": scenario, "duration_s": duration_s, "zenoh": zenoh, "smoother_enabled": smoother,
@@ -220,6 +257,11 @@ def main(argv: list[str] | None = None) -> int:
     print("  dominated by: " + ", ".join(f"{k} {v}" for k, v in ls.get("late_dominated_by", {}).items()))
     print("  phase p50/p99 ms: " + ", ".join(f"{k} {v['p50']:.3f}/{v['p99']:.3f}" for k, v in
                                            {**ls["phase_ms"], **ls["phase_ms_own"]}.items()))
+    og = res["output_gaps"]
+    print(f"output gaps over 20 ms: {og['gaps_over_20ms']}, {og['made_by_sender']} of them while the sensors' "
+          f"stand-in itself sent no frame for over 20 ms (its largest gap {og['sender_gap_ms_max']:.1f} ms, "
+          f"{og['sender_gaps_over_20ms']} over 20 ms); the daemon's own: {og['daemon_own']} "
+          f"{[round(g, 1) for g in og['daemon_own_ms']]}")
     print(f"wrote {args.out}")
     return 0
 

@@ -249,6 +249,9 @@ class Daemon:
             self._link.start()
         log.info("effective configuration: %s", config_mod.effective(cfg))
         loop = _Loop(self, cfg, source, proc, publisher, writer)
+        if self._link and isinstance(source, LiveSource):
+            # the zenoh thread pauses from an IMU sample's arrival until its telegrams are out
+            self._link.hold = lambda: loop.critical or source.imu_ready.is_set()
         source.start()
         try:
             loop.run()
@@ -388,6 +391,7 @@ class _Loop:
         self._write_failed = False
         self.delayed_writer: DelayedWriter | None = None   # the smoother's lagged estimates, beside the solution
         self._zenoh_blocks: list[SolutionBlock] = []
+        self.critical = False              # from the drain of a step with IMU data until its telegrams are out
         self._last_zenoh = -math.inf
 
     def run(self) -> None:
@@ -417,6 +421,7 @@ class _Loop:
             source.wait(WATCHDOG_S)
         mark = probe.mark if probe is not None else _no_mark
         mark(1)
+        self.critical = source.live
         block = source.next_block()
         events = list(block.records)
         for t, text in block.lines:
@@ -432,6 +437,7 @@ class _Loop:
             self.t0 = float(block.imu.t[0]) if self.t0 is None else self.t0
             self._wall_last_imu = time.monotonic()
         self._publish(s, block, have_imu)
+        self.critical = False
         mark(4)
         proc.add_events(source.records_after_telegrams())   # live NMEA, decoded now (processor doc)
         proc.settle()                     # the rest of the block, records, the smoother's answer: after the telegrams

@@ -17,7 +17,11 @@ instead of being dropped by zenoh (measured: 6 % loss with DROP), and only
 this thread waits; when it falls ``queue_blocks`` behind, the daemon drops
 whole blocks and counts them. If the session cannot be opened or
 fails, the error is logged, queued blocks are discarded and the session is
-reopened every ``retry_interval_s``. By default the unit listens only on
+reopened every ``retry_interval_s``. The thread holds the GIL while it encodes:
+when the daemon gives it :attr:`ZenohLink.hold` (true from an IMU sample's
+arrival until its telegrams are written) it waits between messages while that
+holds, so that it never takes the interpreter from a sample on its way to the
+telegrams (at most ``HOLD_MAX_S`` in a row). By default the unit listens only on
 ``tcp/127.0.0.1:<listen_port>`` with multicast scouting off, and it declares no
 subscriber: nothing a console sends can change the unit.
 
@@ -164,6 +168,7 @@ class ZenohLink:
         self._next_status_t = -math.inf
         self._next_heave_t = -math.inf
         self._seq = {k: 0 for k in DATA_KEYS}
+        self.hold: Callable[[], bool] | None = None    # the daemon: a sample is on its way to the telegrams
         self._status_json = json.dumps({"v": PAYLOAD_VERSION, **self._ids, "state": "STARTING"})
         self._config_json = json.dumps({"v": PAYLOAD_VERSION, **self._ids,
                                         "config": config_mod.effective(cfg)}, default=str)
@@ -295,7 +300,20 @@ class ZenohLink:
                 log.warning("zenoh: cannot answer a query on %s: %s", key, e)
         return answer
 
+    HOLD_POLL_S = 0.0002    # how often a held publisher looks again (the sleep releases the GIL)
+    HOLD_MAX_S = 0.010      # held longer than this in a row, it goes on (a stalled loop must not stop it)
+
+    def _yield(self) -> float:
+        """Wait while :attr:`hold` says a sample is on its way to the telegrams; the time waited [s]."""
+        if self.hold is None or not self.hold():
+            return 0.0
+        t0 = time.monotonic()
+        while self.hold() and time.monotonic() - t0 < self.HOLD_MAX_S:
+            time.sleep(self.HOLD_POLL_S)
+        return time.monotonic() - t0
+
     def _publish(self, pubs: dict, item: _Item) -> None:
+        self._yield()
         messages: list[tuple[str, dict]] = []
         if item.sol is not None and item.sol.t.size:
             messages += [("attitude", m) for m in self._attitude(item)]
@@ -306,6 +324,7 @@ class ZenohLink:
             item.status["link"] = self.health()
             self._status_json = json.dumps(item.status, default=str)
         for key, msg in messages:
+            self._yield()
             self._put(pubs, key, json.dumps(msg))
         if item.status is not None:
             self._put(pubs, "status", self._status_json)

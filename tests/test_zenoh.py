@@ -95,6 +95,27 @@ def test_full_queue_drops_and_counts_without_blocking() -> None:
     assert time.perf_counter() - t0 < 0.05 and link.stats.dropped_blocks == 8
 
 
+def test_publisher_waits_while_a_sample_is_on_its_way_to_the_telegrams(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The daemon's ``hold``: the publisher thread pauses (releasing the GIL), but not for ever."""
+    link = ZenohLink(config_mod.Config())
+    assert link._yield() == 0.0                        # no daemon: never waits
+    monkeypatch.setattr(ZenohLink, "HOLD_MAX_S", 1.0)
+    release = time.monotonic() + 0.02
+    link.hold = lambda: time.monotonic() < release
+    waited = link._yield()
+    assert 0.015 <= waited < 0.5 and not link.hold()
+    monkeypatch.setattr(ZenohLink, "HOLD_MAX_S", 0.03)
+    link.hold = lambda: True                           # a stalled loop: the publisher goes on
+    assert 0.03 <= link._yield() < 0.5
+    ticks = []
+    other = threading.Thread(target=lambda: ticks.extend(time.monotonic() for _ in range(1000)))
+    link.hold = lambda: not ticks                      # the sleeps let another thread run meanwhile
+    other.start()
+    link._yield()
+    other.join()
+    assert len(ticks) == 1000
+
+
 def test_key_names_are_checked() -> None:
     assert base_key(config_mod.Config()) == "seapath/simulated-vessel/mru1"
     with pytest.raises(ConfigError, match=r"\[vessel\] unit"):
