@@ -174,6 +174,9 @@ def accuracy_rows(mru: dict | None, smoother: dict | None) -> list[list[str]]:
         items.append((name, c, "smoother"))
     if smoother and "outage" in smoother:
         items.append(("transit, GNSS + HDT, 60 s GNSS outage", smoother["outage"], "smoother"))
+    for name, sp in (smoother or {}).get("spread", {}).items():
+        seeds = ",".join(sp.get("seeds", {}))
+        items.append((f"{name}, RMS over seeds {seeds}", sp["rms_over_seeds"], "smoother"))
     rows = []
     for case, r, src in sorted(items, key=lambda x: x[0].split(", ")[0]):
         rows.append([r.get("scenario", case.split(", ")[0]), aiding_label(case),

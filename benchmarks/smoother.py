@@ -13,7 +13,11 @@ largest output step (minus ``v dt``) in the 10 s after it, against the fix's
 horizontal 1-sigma, and how long until the output was within that sigma of the
 aided position (the output blends onto it: ``seapath.fusion.navigator``).
 
-    python -m benchmarks.smoother [--duration 600] [--settle 120] [--seed 1]
+    python -m benchmarks.smoother [--duration 600] [--settle 120] [--seed 1] [--spread-seeds 2,3,4,5]
+
+One seed is one draw of the IMU's residual biases, misalignments and noise: the
+accuracy cases are also run on ``--spread-seeds``, and the table after the
+main one gives per seed and over all seeds (the RMS of the per-seed RMS).
 """
 from __future__ import annotations
 
@@ -121,11 +125,16 @@ def replay_speed(duration: float, seed: int) -> dict:
             "cli_wall_s": cli_wall, "cli_realtime_factor": rep.duration_s / cli_wall}
 
 
+SPREAD_CASES = ("transit, GNSS + HDT", "transit, GNSS only", "circle, GNSS only")
+SPREAD_QUANTITIES = ("roll_rms", "pitch_rms", "heading_rms", "horizontal_rms_m")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=600.0)
     ap.add_argument("--settle", type=float, default=120.0)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--spread-seeds", default="2,3,4,5", help="more seeds for the accuracy cases ('' for none)")
     a = ap.parse_args()
     if a.duration < OUTAGE[1] + 10.0:
         ap.error(f"--duration must be at least {OUTAGE[1] + 10.0:.0f} s: the outage case ends at {OUTAGE[1]:.0f} s")
@@ -143,6 +152,16 @@ def main() -> None:
     for name, (scn, aiding, changes) in cases.items():
         run = run_scenario(override(scn, **changes), a.duration, aiding, seed=a.seed)
         rows[name] = score(run, a.settle)
+    spread_seeds = [int(x) for x in a.spread_seeds.split(",") if x.strip()]
+    spread: dict[str, dict] = {}
+    for name in SPREAD_CASES:
+        scn, aiding, changes = cases[name]
+        per_seed = {a.seed: rows[name]}
+        for seed in spread_seeds:
+            per_seed[seed] = score(run_scenario(override(scn, **changes), a.duration, aiding, seed=seed), a.settle)
+        spread[name] = {"seeds": {str(k): {q: v[q] for q in SPREAD_QUANTITIES} for k, v in per_seed.items()},
+                        "rms_over_seeds": {q: float(np.sqrt(np.mean([v[q] ** 2 for v in per_seed.values()])))
+                                           for q in SPREAD_QUANTITIES}}
     outage = outage_case(a.duration, a.settle, a.seed)
     speed = replay_speed(a.duration, a.seed)
     clean = rows["transit, GNSS + HDT"]["horizontal_rms_m"]
@@ -162,13 +181,21 @@ def main() -> None:
           f"the 10 s after {outage['largest_step_after_m']:.3f} m ({outage['largest_step_back_m']:.3f} m from the "
           f"first estimate with a fix on) against the fix's 1-sigma {outage['fix_sigma_h_m']:.2f} m (target: below "
           f"it), within that sigma of the aided position after {outage['converged_after_s']:.1f} s")
+    if spread_seeds:
+        print(f"per seed (IMU biases, misalignments, noise drawn anew), and over seeds {a.seed},{a.spread_seeds}:")
+        print(f"{'case':24s} {'seed':>5s} {'roll':>7s} {'pitch':>7s} {'heading':>8s} {'horiz m':>8s}")
+        for name, sp in spread.items():
+            for seed, v in [*sp["seeds"].items(), ("all", sp["rms_over_seeds"])]:
+                print(f"{name:24s} {seed:>5s} {v['roll_rms']:7.4f} {v['pitch_rms']:7.4f} {v['heading_rms']:8.4f} "
+                      f"{v['horizontal_rms_m']:8.3f}")
     print(f"outliers: position RMS {worse * 100:+.1f} % against clean (target <= +10 %)")
     print(f"whole replay (files in, CSV out): {speed['replay_realtime_factor']:.0f}x real time "
           f"({speed['wall_s']:.1f} s for {speed['duration_s']:.0f} s; target 100x); 'seapath replay' command "
           f"{speed['cli_realtime_factor']:.0f}x ({speed['cli_wall_s']:.1f} s, process start included)")
     RESULTS.mkdir(exist_ok=True)
     out = {"benchmark": "smoother", "command": "python -m benchmarks.smoother", "args": vars(a), "cases": rows,
-           "outage": outage, "outliers_position_rms_change": worse, "replay": speed, "wall_s": time.time() - started}
+           "spread": spread, "outage": outage, "outliers_position_rms_change": worse, "replay": speed,
+           "wall_s": time.time() - started}
     (RESULTS / "smoother.json").write_text(json.dumps(out, indent=2, default=float) + "\n")
     print(f"wrote {RESULTS / 'smoother.json'} in {out['wall_s']:.0f} s")
 
