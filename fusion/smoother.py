@@ -114,13 +114,20 @@ class _Epoch:
     headings: list[Heading] = field(default_factory=list)
 
 
+def _cross3(a: Array, b: Array) -> Array:
+    """``a x b`` of two 3-vectors: the products and differences of ``np.cross``, without its set-up."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def lever_velocity_b(w_ib_b: Array, R_n0b: Array, w_ie_n0: Array, lever_b: Array) -> Array:
     """Velocity of the antenna over ground relative to the IMU, in body axes [m/s] (3,).
 
     ``(w_ib - C_bn0 w_ie) x L``: the gyro senses the Earth rate as well, which does not move
     the antenna over the ground (7.3e-5 rad/s on an 18 m arm: 1.3 mm/s, turning with heading).
     """
-    return np.cross(w_ib_b - R_n0b.T @ w_ie_n0, lever_b)
+    return _cross3(np.asarray(w_ib_b - R_n0b.T @ w_ie_n0, dtype=float), np.asarray(lever_b, dtype=float))
 
 
 def _rotation_compensated(dtheta_b: Array, dv_b: Array) -> Array:
@@ -134,7 +141,51 @@ def _rotation_compensated(dtheta_b: Array, dv_b: Array) -> Array:
     1 deg/s of roll and 200 Hz: 0.04 mg of false wave-frequency horizontal acceleration;
     negligible at sea at 200 Hz, not at lower IMU rates or on a fast craft).
     """
-    return dv_b + 0.5 * np.cross(dtheta_b, dv_b)
+    return dv_b + 0.5 * _cross_rows(dtheta_b, dv_b)
+
+
+def _cross_rows(a: Array, b: Array) -> Array:
+    """Row-wise ``a x b`` of (N, 3) arrays: the products and differences of ``np.cross``, without its set-up."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    np.subtract(a1 * b2, a2 * b1, out=out[:, 0])
+    np.subtract(a2 * b0, a0 * b2, out=out[:, 1])
+    np.subtract(a0 * b1, a1 * b0, out=out[:, 2])
+    return out
+
+
+class _RateHistory:
+    """The last ``keep`` interval-mean gyro rates and their mid-interval times, as arrays.
+
+    Filled a run of samples at a time (:meth:`add`); ``extend`` takes ``(t, w)`` pairs.
+    """
+
+    def __init__(self, keep: int) -> None:
+        self.keep = keep
+        self.t = np.empty(0)
+        self.w = np.empty((0, 3))
+
+    def add(self, t_mid: Array, w: Array) -> None:
+        """Rates ``w`` (N, 3) [rad/s] centred at ``t_mid`` (N,) [s], appended in order."""
+        if t_mid.size:
+            self.t = np.concatenate((self.t, t_mid))[-self.keep:]
+            self.w = np.concatenate((self.w, w))[-self.keep:]
+
+    def extend(self, pairs: object) -> None:
+        items = list(pairs)  # type: ignore[call-overload]
+        if items:
+            self.add(np.array([p[0] for p in items], dtype=float), np.array([p[1] for p in items], dtype=float))
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+
+def _first(mask: NDArray[np.bool_]) -> int:
+    """Index of the first True of ``mask``, or its length."""
+    hits = np.flatnonzero(mask)
+    return int(hits[0]) if hits.size else int(mask.size)
 
 
 class GnssSmoother:
@@ -148,7 +199,7 @@ class GnssSmoother:
         self.t_state = -math.inf
         self.t_imu = -math.inf
         self.w_b = np.zeros(3)
-        self._rates: deque[tuple[float, Array]] = deque(maxlen=RATES_KEPT)   # (mid-interval time, rate)
+        self._rates = _RateHistory(RATES_KEPT)       # (mid-interval time, rate) of the latest samples
         self._w_ie_n0 = np.zeros(3)                  # Earth rate in n0 (set at the first fix)
         self.pim: gtsam.PreintegratedImuMeasurements | None = None
         self.bias = gtsam.imuBias.ConstantBias()
@@ -170,6 +221,14 @@ class GnssSmoother:
         self.rejected_in_row = 0
         self._tilt: tuple[float, Array, float] | None = None
         self._cov_cache: dict[bool, tuple[Array | None, Array | None]] = {}
+        c = cfg                                      # constant parts of the noise models, made once
+        self._bias_rw = np.r_[[c.accel_bias_rw_mps2_sqrt_s] * 3, [c.gyro_bias_rw_rad_s_sqrt_s] * 3]
+        self._gyro_cov = np.eye(3) * c.gyro_noise_rad_sqrt_s**2
+        self._accel_cov = np.eye(3) * c.accel_noise_mps_sqrt_s**2
+        self._integration_cov = np.eye(3) * c.integration_sigma**2
+        self._huber = gtsam.noiseModel.mEstimator.Huber.Create(c.huber_k)
+        self._r0_e = np.zeros(3)                     # the origin in ECEF, and C_ne there (set with it)
+        self._C_ne0 = np.eye(3)
 
     # ------------------------------------------------------------------ set-up
     def _new_smoother(self) -> gtsam.IncrementalFixedLagSmoother:
@@ -193,22 +252,28 @@ class GnssSmoother:
         C = self._C_n0_n(lat, lon)
         g_n0 = C @ np.array([0.0, 0.0, float(earth.gravity(lat, h))])
         p = gtsam.PreintegrationParams(g_n0)
-        c = self.cfg
-        p.setGyroscopeCovariance(np.eye(3) * c.gyro_noise_rad_sqrt_s**2)
-        p.setAccelerometerCovariance(np.eye(3) * c.accel_noise_mps_sqrt_s**2)
-        p.setIntegrationCovariance(np.eye(3) * c.integration_sigma**2)
+        p.setGyroscopeCovariance(self._gyro_cov)
+        p.setAccelerometerCovariance(self._accel_cov)
+        p.setIntegrationCovariance(self._integration_cov)
         p.setOmegaCoriolis(self._w_ie_n0)
         return p
 
+    def _set_origin(self, lat: float, lon: float, h: float) -> None:
+        """``n0`` at (lat, lon, h); its ECEF position and ``C_ne`` are kept for the conversions."""
+        self.origin = (lat, lon, h)
+        self._r0_e = earth.lla_to_ecef(lat, lon, h)
+        self._C_ne0 = earth.C_ne(lat, lon)
+
     def _C_n0_n(self, lat: float, lon: float) -> Array:
-        lat0, lon0, _ = self.origin  # type: ignore[misc]
-        return earth.C_ne(lat0, lon0) @ earth.C_ne(lat, lon).T
+        return self._C_ne0 @ earth.C_ne(lat, lon).T
 
     def _to_n0(self, lat: float, lon: float, h: float) -> Array:
-        return earth.lla_to_ned(lat, lon, h, self.origin)  # type: ignore[arg-type]
+        """``earth.lla_to_ned`` about the origin (its ECEF position and ``C_ne`` kept)."""
+        return (earth.lla_to_ecef(lat, lon, h) - self._r0_e) @ self._C_ne0.T
 
     def _to_lla(self, p_n0: Array) -> tuple[float, float, float]:
-        lat, lon, h = earth.ned_to_lla(p_n0, self.origin)  # type: ignore[arg-type]
+        """``earth.ned_to_lla`` about the origin (its ECEF position and ``C_ne`` kept)."""
+        lat, lon, h = earth.ecef_to_lla(self._r0_e + np.asarray(p_n0, dtype=float) @ self._C_ne0)
         return float(lat), float(lon), float(h)
 
     # ------------------------------------------------------------------ inputs
@@ -216,29 +281,50 @@ class GnssSmoother:
         """Compensated increments (N, 3) over (t_prev, t]; returns the estimates made meanwhile."""
         out: list[SmootherEstimate] = []
         t_a = np.asarray(t, dtype=float)
+        if t_a.size == 0:
+            return out
         # per sample dt = t_i - t_imu (t_imu is the previous sample); the rates of the whole
         # block in two divisions, the same operations as row by row (rows with dt <= 0 unused)
+        dts = np.empty(t_a.size)
+        dts[0] = t_a[0] - self.t_imu
+        np.subtract(t_a[1:], t_a[:-1], out=dts[1:])
         with np.errstate(divide="ignore", invalid="ignore"):
-            dts = np.diff(t_a, prepend=self.t_imu)
             w_all, f_all = dtheta_b / dts[:, None], _rotation_compensated(dtheta_b, dv_b) / dts[:, None]
-        t_l, dt_l = t_a.tolist(), dts.tolist()
-        i = 0
-        while i < len(t_l):
-            t_i = t_l[i]
-            if self.pending is not None and t_i > self.pending.t:
+        t_l, n, i = t_a.tolist(), t_a.size, 0
+        while i < n:
+            k = self._next_state_sample(t_a, i)
+            if k > i:                       # samples i..k-1 make no state: integrate them
+                self._integrate(t_a, dts, w_all, f_all, i, k)
+                self.t_imu = t_l[k - 1]
+                i = k
+            if i == n:
+                break
+            if self.pending is not None:    # sample i is past the pending epoch: its state first
                 out.extend(self._close_epoch())
-                continue
-            if self.initialised and self.pending is None and t_i - self.t_state > self.cfg.max_state_interval_s:
+            else:                           # no GNSS for max_state_interval_s: a coasting state
                 self.pending = _Epoch(self.t_imu)
-                continue
-            dt = dt_l[i]
-            if self.pim is not None and 0.0 < dt < 1.0:
-                w = w_all[i]
-                self.pim.integrateMeasurement(f_all[i], w, dt)
-                self._rates.append((t_i - 0.5 * dt, w))
-            self.t_imu = t_i
-            i += 1
         return out
+
+    def _next_state_sample(self, t: Array, i: int) -> int:
+        """The first sample from ``i`` on that must wait for a state (the pending epoch's, or a
+        coasting one after ``max_state_interval_s``); ``t.size`` if none does."""
+        if self.pending is not None:
+            return i + _first(t[i:] > self.pending.t)
+        if self.initialised:
+            return i + _first(t[i:] - self.t_state > self.cfg.max_state_interval_s)
+        return t.size
+
+    def _integrate(self, t: Array, dts: Array, w_all: Array, f_all: Array, i: int, k: int) -> None:
+        """Preintegrate samples ``i..k-1`` with a usable interval (0 < dt < 1 s), and keep their rates."""
+        if self.pim is None:
+            return
+        dt = dts[i:k]
+        used = np.flatnonzero((0.0 < dt) & (dt < 1.0)) + i
+        w_u, f_u, dt_u = w_all[used], f_all[used], dts[used]
+        integrate = self.pim.integrateMeasurement
+        for f, w, d in zip(f_u, w_u, dt_u.tolist()):
+            integrate(f, w, d)
+        self._rates.add(t[used] - 0.5 * dt_u, w_u)
 
     def _rate_at(self, t: float) -> Array:
         """Bias-corrected body rate at ``t`` for the lever-arm velocity ``w x L`` [rad/s] (3,).
@@ -252,13 +338,15 @@ class GnssSmoother:
         wave's rate by 0.16 % of its amplitude and a 5 s wave's by 0.5 %.
         """
         t_min = t - self.cfg.lever_rate_window_s
-        pts = [(tm, w) for tm, w in self._rates if t_min < tm <= t] or list(self._rates)[-1:]
-        if len(pts) < 3:
-            w = pts[-1][1] if pts else np.zeros(3)
+        h = self._rates
+        inside = (t_min < h.t) & (h.t <= t)
+        tm, rates = (h.t[inside], h.w[inside]) if inside.any() else (h.t[-1:], h.w[-1:])
+        if tm.size < 3:
+            w = rates[-1] if tm.size else np.zeros(3)
         else:
-            tau = np.array([p[0] for p in pts]) - t
-            A = np.column_stack([np.ones_like(tau), tau])
-            w = np.linalg.lstsq(A, np.array([p[1] for p in pts]), rcond=None)[0][0]
+            A = np.ones((tm.size, 2))                   # columns 1 and tau
+            np.subtract(tm, t, out=A[:, 1])
+            w = np.linalg.lstsq(A, rates, rcond=None)[0][0]
         return w - self.bias.gyroscope()
 
     def _epoch(self, t: float) -> _Epoch:
@@ -307,7 +395,7 @@ class GnssSmoother:
         if ep.fix is None or self._initial_attitude is None:
             return []
         fix = ep.fix
-        self.origin = (fix.lat, fix.lon, fix.h)
+        self._set_origin(fix.lat, fix.lon, fix.h)
         self._w_ie_n0 = earth.earth_rate_n(fix.lat)
         C_nb, s_tilt, s_head = self._initial_attitude
         C_n0b = self._C_n0_n(fix.lat, fix.lon) @ C_nb
@@ -338,7 +426,6 @@ class GnssSmoother:
         return [self._estimate(0)]
 
     def _add_state(self, ep: _Epoch) -> list[SmootherEstimate]:
-        c = self.cfg
         i, j = self.k, self.k + 1
         t_j = self.t_imu
         dt_ij = t_j - self.t_state
@@ -347,9 +434,7 @@ class GnssSmoother:
         graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
         graph.add(gtsam.ImuFactor(X(i), V(i), X(j), V(j), B(i), self.pim))
         graph.add(gtsam.BetweenFactorConstantBias(B(i), B(j), gtsam.imuBias.ConstantBias(),
-                                                  gtsam.noiseModel.Diagonal.Sigmas(math.sqrt(dt_ij) * np.r_[
-                                                      [c.accel_bias_rw_mps2_sqrt_s] * 3,
-                                                      [c.gyro_bias_rw_rad_s_sqrt_s] * 3])))
+                                                  gtsam.noiseModel.Diagonal.Sigmas(math.sqrt(dt_ij) * self._bias_rw)))
         pred = self.pim.predict(self.nav, self.bias)
         values.insert(X(j), pred.pose())
         values.insert(V(j), pred.velocity())
@@ -430,7 +515,7 @@ class GnssSmoother:
 
     def _robust(self, sigmas: Array) -> gtsam.noiseModel.Base:
         base = gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigmas, dtype=float))
-        return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(self.cfg.huber_k), base)
+        return gtsam.noiseModel.Robust.Create(self._huber, base)      # one Huber kernel: it has no state
 
     def _prediction_sigma_m(self, t: float) -> float:
         """How far the IMU prediction may have wandered since the last accepted fix (gate width)."""
