@@ -46,8 +46,8 @@ from .calibration import ImuCalibration
 from .gyro_kf import GyroErrorKf, GyroKfNoise
 from .mru_block import BlockBuilder, MruBlock
 from .rotation import quat_to_dcm
-from .strapdown import (Quat, Vec, attitude_update, coning_rotation, cross, euler_to_quat, exp_series,
-                        qmul, qnormalize, quat_to_euler, rotate, sculling_dv)
+from .strapdown import (Quat, Vec, cross, euler_to_quat, exp_series, qmul, qnormalize, quat_to_euler, rotate,
+                        strapdown_block, strapdown_step)
 from .types import CourseOverGround, Heading, SpeedLog
 
 Array = NDArray[np.float64]
@@ -118,6 +118,9 @@ class _SpeedLogState:
         self.t, self.u, self.w = m.t, m.longitudinal, w
 
 
+RUN_MIN_SAMPLES = 8     # blocks from this size on take the run path (Mru._run)
+
+
 class Mru:
     """Strap-down attitude core with gravity erection and gyro error Kalman filter."""
 
@@ -145,7 +148,7 @@ class Mru:
         self._h = cfg.height_m
         self._vel_n: Vec | None = None
         self._g = earth.gravity(cfg.latitude_rad if math.isfinite(cfg.latitude_rad) else 0.0, cfg.height_m)
-        self._w_in: Vec = (0.0, 0.0, 0.0)
+        self._w_in_n: Vec = (0.0, 0.0, 0.0)
         self._update_nav_rates()
         # levelling
         self._levelled = False
@@ -259,9 +262,18 @@ class Mru:
                 mag_b = self.cfg.calibration.mag.compensate(mag_s, temp).tolist()
         out = BlockBuilder(n)
         dth_l, dv_l, t_l = dth.tolist(), dv.tolist(), t.tolist()
-        for i in range(n):
+        # runs of plain samples at once (_run) pay numpy's per-call cost once per run: a gain from a
+        # few samples on (replays), a loss for the daemon's one-sample blocks (same bits either way)
+        finite = (np.isfinite(dth).all(axis=1) & np.isfinite(dv).all(axis=1)) \
+            if mag_b is None and n >= RUN_MIN_SAMPLES else None
+        i = 0
+        while i < n:
+            if finite is not None and (m := self._run(t, dth, dv, finite, i, out)) > i:
+                i = m
+                continue
             self._kf_can_wait = i == n - 1
             self._step(t_l[i], dth_l[i], dv_l[i], None if mag_b is None else mag_b[i], out)
+            i += 1
         self._kf_can_wait = False
         block = out.build(t)
         block.dtheta_b, block.dv_b = dth, dv
@@ -294,11 +306,9 @@ class Mru:
         dth_c: Vec = (dth[0] - b[0] * dt, dth[1] - b[1] * dt, dth[2] - b[2] * dt)
         ba = self.accel_bias_b
         dv_t: Vec = (dv[0] - ba[0] * dt, dv[1] - ba[1] * dt, dv[2] - ba[2] * dt)
-        phi = coning_rotation(dth_c, self._dtheta_prev, self._dtheta_prev2)
-        dv_b = sculling_dv(dth_c, dv_t, self._dtheta_prev, self._dv_prev)
-        dv_n = rotate(self.q, dv_b)
         w_in = self._w_in
-        self.q = qnormalize(attitude_update(self.q, phi, (w_in[0] * dt, w_in[1] * dt, w_in[2] * dt)))
+        self.q, dv_n = strapdown_step(self.q, dth_c, dv_t, self._dtheta_prev, self._dtheta_prev2, self._dv_prev,
+                                      (w_in[0] * dt, w_in[1] * dt, w_in[2] * dt))    # eqs. (7), (8), block 8
         self._dtheta_prev2 = self._dtheta_prev
         self._dtheta_prev, self._dv_prev = dth_c, dv_t
         inv = 1.0 / dt
@@ -319,6 +329,59 @@ class Mru:
             else:
                 self._filter_step(t, w_b)
         self._w_prev = w_b
+
+    def _run(self, t: Array, dth: Array, dv: Array, finite: NDArray[np.bool_], i: int, out: "BlockBuilder") -> int:
+        """:meth:`_step` for the samples from ``i`` on that take its plain path, at once; returns the next sample.
+
+        The plain path: levelled, no magnetometer, finite increments, ``0 < dt <= max_gap_s``. The
+        run ends after a sample where a filter step falls due (it runs, or waits at the block's last
+        sample, as in :meth:`_step`: the next samples use its corrections). Each value is made by the
+        same operations as in :meth:`_step` (:func:`~seapath.fusion.strapdown.strapdown_block`;
+        the sums over the interval are sequential, ``np.add.accumulate``), so the bits are the same
+        (``tests/test_speed_kernels.py``); at 200 Hz the per-sample calls cost more than the arithmetic.
+        """
+        n = t.size
+        if not self._levelled or self.t_prev is None:
+            return i
+        dt = t[i:] - np.concatenate(([self.t_prev], t[i:-1]))
+        with np.errstate(invalid="ignore"):
+            plain = finite[i:] & np.isfinite(dt) & (dt > 0.0) & (dt <= self.cfg.max_gap_s)
+        m = int(np.argmin(plain)) if not plain.all() else n - i       # samples on the plain path
+        if m == 0:
+            return i
+        acc_time = np.add.accumulate(np.concatenate(([self._acc_time], dt[:m])))[1:]
+        due = acc_time >= self.cfg.kf_interval_s - 1e-9
+        if due.any():
+            m = int(np.argmax(due)) + 1
+        dt = dt[:m]
+        dth_c = dth[i:i + m] - np.array(self.bias_b) * dt[:, None]                   # block 7
+        dv_t = dv[i:i + m] - np.array(self.accel_bias_b) * dt[:, None]
+        qs, dv_n = strapdown_block(self.q, dth_c, dv_t, self._dtheta_prev, self._dtheta_prev2, self._dv_prev,
+                                   np.array(self._w_in) * dt[:, None])                # eqs. (7), (8), block 8
+        inv = (1.0 / dt)[:, None]
+        f_n, w_b = dv_n * inv, dth_c * inv
+        a = self._acc_f
+        for k in range(3):
+            a[k] = float(np.add.accumulate(np.concatenate(([a[k]], f_n[:, k] * dt)))[-1])
+        self._acc_n += m
+        self._acc_time = float(acc_time[m - 1])
+        self.counters["imu_samples"] += m
+        euler = np.array([quat_to_euler(q) for q in qs])
+        out.add_columns(np.column_stack((euler, w_b, f_n, f_n[:, 2] + self._g)), self.status)
+        self.t_prev = float(t[i + m - 1])
+        self.q = qs[-1]
+        self._dtheta_prev2 = tuple(dth_c[-2].tolist()) if m > 1 else self._dtheta_prev
+        self._dtheta_prev, self._dv_prev = tuple(dth_c[-1].tolist()), tuple(dv_t[-1].tolist())
+        w_last = tuple(w_b[-1].tolist())
+        if due[m - 1]:
+            if m > 1:
+                self._w_prev = tuple(w_b[-2].tolist())
+            if i + m == n:                  # the block's last sample: the step waits (see _step)
+                self._kf_pending = (self.t_prev, w_last)
+            else:
+                self._filter_step(self.t_prev, w_last)
+        self._w_prev = w_last
+        return i + m
 
     # ------------------------------------------------------------------ block 11
     def _lever_velocity_n(self, w_b: Vec) -> Vec:
@@ -564,14 +627,29 @@ class Mru:
         return self.kf.P[0:3, 0:3].copy()
 
     def _update_nav_rates(self) -> None:
+        """Position or velocity changed: the navigation-frame rate is computed again at its next use.
+
+        Records and smoother estimates set velocity and position several times between two
+        IMU segments; only the last values are ever used.
+        """
+        self._w_in_due = True
+
+    @property
+    def _w_in(self) -> Vec:
+        """Rotation rate of the navigation frame, Earth rate plus transport rate, in n [rad/s] (block 10)."""
+        if self._w_in_due:
+            self._w_in_due = False
+            self._w_in_n = self._nav_rates()
+        return self._w_in_n
+
+    def _nav_rates(self) -> Vec:
         if not math.isfinite(self._lat):
-            self._w_in = (0.0, 0.0, 0.0)
-            return
+            return (0.0, 0.0, 0.0)
         w = earth.earth_rate_n(self._lat)
         v = self._vel_n
         if v is not None:
             w = w + earth.transport_rate_n(self._lat, self._h, np.array(v))
-        self._w_in = (float(w[0]), float(w[1]), float(w[2]))
+        return (float(w[0]), float(w[1]), float(w[2]))
 
 
 def _wrap(a: float) -> float:

@@ -41,6 +41,7 @@ class BlockBuilder:
     def __init__(self, n: int) -> None:
         self.rows: list[tuple] = []
         self.status: list[str] = []
+        self._parts: list[Array] = []          # (M, 10) row blocks, in order before ``rows``
 
     def add(self, roll: float, pitch: float, heading: float, w_b: Vec, f_n: Vec, a_down: float,
             status: str) -> None:
@@ -51,7 +52,17 @@ class BlockBuilder:
         self.rows.append((math.nan, math.nan, math.nan, *w_b, *f_n, math.nan))
         self.status.append(status)
 
+    def add_columns(self, rows: Array, status: str) -> None:
+        """M rows at once, (M, 10) in the order of :meth:`add`: roll, pitch, heading, w_b, f_n, a_down."""
+        if self.rows:
+            self._parts.append(np.array(self.rows, dtype=float).reshape(-1, 10))
+            self.rows = []
+        self._parts.append(rows)
+        self.status.extend([status] * len(rows))
+
     def build(self, t: Array) -> MruBlock:
         a = np.array(self.rows, dtype=float).reshape(-1, 10)
+        if self._parts:
+            a = np.concatenate([*self._parts, a])
         return MruBlock(t=t, roll=a[:, 0], pitch=a[:, 1], heading=a[:, 2], rate_b=a[:, 3:6],
                         f_n=a[:, 6:9], a_down=a[:, 9], status=self.status)

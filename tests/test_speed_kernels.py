@@ -1,0 +1,117 @@
+"""The fast paths of the replay's hot loops give the same bits as the plain functions they replace."""
+import math
+
+import numpy as np
+
+from seapath.fusion import earth
+from seapath.fusion.mru import Mru, MruConfig
+from seapath.fusion.smoother import GnssSmoother, SmootherConfig, _cross_rows, _RateHistory, lever_velocity_b
+from seapath.fusion.strapdown import (attitude_update, coning_rotation, qnormalize, rotate, sculling_dv,
+                                      strapdown_block, strapdown_step)
+
+
+def _vec(rng: np.random.Generator, scale: float) -> tuple[float, float, float]:
+    return tuple(float(x) for x in scale * rng.standard_normal(3))  # type: ignore[return-value]
+
+
+def test_strapdown_step_is_the_composition_of_the_kernels_bit_for_bit():
+    rng = np.random.default_rng(7)
+    for k in range(20000):
+        q = qnormalize(tuple(float(x) for x in rng.standard_normal(4)))  # type: ignore[arg-type]
+        dth, prev, prev2 = _vec(rng, 0.01), _vec(rng, 0.01), _vec(rng, 0.01)
+        dv, dv_prev = _vec(rng, 0.05), _vec(rng, 0.05)
+        zeta = (0.0, 0.0, 0.0) if k % 3 == 0 else _vec(rng, 1e-6)
+        q_new, dv_n = strapdown_step(q, dth, dv, prev, prev2, dv_prev, zeta)
+        assert dv_n == rotate(q, sculling_dv(dth, dv, prev, dv_prev))
+        assert q_new == qnormalize(attitude_update(q, coning_rotation(dth, prev, prev2), zeta))
+
+
+def test_row_cross_product_matches_numpy_bit_for_bit():
+    rng = np.random.default_rng(1)
+    a, b = rng.standard_normal((500, 3)), rng.standard_normal((500, 3))
+    assert np.array_equal(_cross_rows(a, b), np.cross(a, b))
+    w, R, w_ie, lever = rng.standard_normal(3), rng.standard_normal((3, 3)), rng.standard_normal(3), rng.standard_normal(3)
+    assert np.array_equal(lever_velocity_b(w, R, w_ie, lever), np.cross(w - R.T @ w_ie, lever))
+
+
+def test_rate_history_keeps_the_latest_rates_in_order():
+    h = _RateHistory(5)
+    h.add(np.arange(3.0), np.arange(9.0).reshape(3, 3))
+    h.extend(zip([3.0, 4.0, 5.0], np.arange(9.0, 18.0).reshape(3, 3)))
+    assert len(h) == 5
+    assert np.array_equal(h.t, [1.0, 2.0, 3.0, 4.0, 5.0])
+    assert np.array_equal(h.w[-1], [15.0, 16.0, 17.0])
+
+
+def test_conversions_about_the_kept_origin_match_the_earth_functions_bit_for_bit():
+    sm = GnssSmoother(SmootherConfig())
+    ref = (math.radians(63.4), math.radians(10.4), 45.0)
+    sm._set_origin(*ref)
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        lat, lon, h = ref[0] + 1e-3 * rng.standard_normal(), ref[1] + 1e-3 * rng.standard_normal(), 50.0 * rng.random()
+        assert np.array_equal(sm._to_n0(lat, lon, h), earth.lla_to_ned(lat, lon, h, ref))
+        p = 3000.0 * rng.standard_normal(3)
+        assert sm._to_lla(p) == tuple(float(x) for x in earth.ned_to_lla(p, ref))
+        assert np.array_equal(sm._C_n0_n(lat, lon), earth.C_ne(ref[0], ref[1]) @ earth.C_ne(lat, lon).T)
+
+
+def test_strapdown_block_is_strapdown_step_sample_by_sample_bit_for_bit():
+    rng = np.random.default_rng(11)
+    for m in (1, 2, 3, 40):
+        q0 = qnormalize(tuple(float(x) for x in rng.standard_normal(4)))  # type: ignore[arg-type]
+        dth, dv = 0.01 * rng.standard_normal((m, 3)), 0.05 * rng.standard_normal((m, 3))
+        zeta = 1e-6 * rng.standard_normal((m, 3))
+        zeta[::2] = 0.0
+        prev, prev2, dv_prev = _vec(rng, 0.01), _vec(rng, 0.01), _vec(rng, 0.05)
+        qs, dv_n = strapdown_block(q0, dth, dv, prev, prev2, dv_prev, zeta)
+        q = q0
+        for k in range(m):
+            d, v = tuple(dth[k].tolist()), tuple(dv[k].tolist())
+            q, dv_k = strapdown_step(q, d, v, prev, prev2, dv_prev, tuple(zeta[k].tolist()))
+            assert qs[k] == q and tuple(dv_n[k].tolist()) == dv_k
+            prev2, prev, dv_prev = prev, d, v
+
+
+def _mru_outputs(plain_path: bool) -> list[np.ndarray]:
+    """An MRU through levelling, filter steps (inside blocks and at their ends), aiding between
+    blocks, a gap, a sample back in time and a non-finite one; the block outputs and the state."""
+    cfg = MruConfig(latitude_rad=math.radians(60.0), lever_imu_to_cg_b=(1.0, 0.5, 2.0), kf_interval_s=0.5,
+                    level_time_s=2.0)
+    mru = Mru(cfg)
+    if not plain_path:
+        mru._run = lambda *args: args[-2]                  # type: ignore[method-assign]  # sample by sample only
+    rng = np.random.default_rng(2)
+    n = 4000
+    t = 1000.0 + 0.005 * np.arange(n)
+    t[1500:] += 0.7                                        # a gap
+    t[2500] = t[2499] - 0.001                              # back in time
+    dth = 0.002 * rng.standard_normal((n, 3)) + np.array([0.0, 0.0, 1e-4])
+    dv = 0.005 * rng.standard_normal((n, 3)) + np.array([0.0, 0.0, -9.81 * 0.005])
+    dth[3000, 1] = math.nan
+    out: list[np.ndarray] = []
+    sizes = [37, 40, 100, 1, 2, 63]
+    i0, k = 0, 0
+    while i0 < n:
+        i1 = min(n, i0 + sizes[k % len(sizes)])
+        b = mru.add_imu_block(t[i0:i1], dth[i0:i1], dv[i0:i1])
+        if k % 3 == 0:
+            mru.finish_step()
+        if k % 7 == 0:
+            mru.set_velocity((5.0 + 0.01 * k, 1.0, 0.0))
+            mru.set_position(math.radians(60.0) + 1e-6 * k, 10.0)
+        if k == 40:
+            mru.apply_external_attitude(np.array([1e-3, -2e-3, 5e-3]), np.eye(3) * 1e-6, np.array([1e-5, 0, 0]),
+                                        np.array([1e-3, 0.0, 0.0]), float(t[i1 - 1]))
+        out += [b.roll, b.pitch, b.heading, b.rate_b, b.f_n, b.a_down, np.array([s == "NOMINAL" for s in b.status])]
+        i0, k = i1, k + 1
+    out += [np.array(mru.q), np.array(mru.bias_b), mru.kf.P.copy(), np.array(list(mru.counters.values()))]
+    return out
+
+
+def test_mru_runs_of_plain_samples_give_the_bits_of_sample_by_sample():
+    fast, slow = _mru_outputs(True), _mru_outputs(False)
+    assert len(fast) == len(slow)
+    for a, b in zip(fast, slow):
+        assert np.array_equal(a, b, equal_nan=True)
+
