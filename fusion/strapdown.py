@@ -39,6 +39,7 @@ inside a Python loop at 200 Hz, where numpy's per-call overhead dominates.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -120,6 +121,24 @@ def sculling_dv(dtheta: Vec, dv: Vec, dtheta_prev: Vec, dv_prev: Vec) -> Vec:
     )
 
 
+def _coning_sculling(d0: Any, d1: Any, d2: Any, p0: Any, p1: Any, p2: Any, r0: Any, r1: Any, r2: Any,
+                     v0: Any, v1: Any, v2: Any, u0: Any, u1: Any, u2: Any) -> tuple[Any, ...]:
+    """Eq. (8) ``coning_rotation`` and block 8 ``sculling_dv`` written out, on floats or arrays alike.
+
+    ``d``/``v``: this sample's angle and velocity increments, ``p``/``u`` the previous sample's,
+    ``r`` the angle increment before that. Returns the rotation vector ``f0..f2`` and the
+    sculling-corrected body increment ``b0..b2``.
+    """
+    k1, k2 = 7.0 / 60.0, 1.0 / 60.0
+    f0 = d0 + k1 * (p1 * d2 - p2 * d1) - k2 * (r1 * d2 - r2 * d1)
+    f1 = d1 + k1 * (p2 * d0 - p0 * d2) - k2 * (r2 * d0 - r0 * d2)
+    f2 = d2 + k1 * (p0 * d1 - p1 * d0) - k2 * (r0 * d1 - r1 * d0)
+    b0 = v0 + 0.5 * (d1 * v2 - d2 * v1) + ((p1 * v2 - p2 * v1) + (u1 * d2 - u2 * d1)) / 12.0
+    b1 = v1 + 0.5 * (d2 * v0 - d0 * v2) + ((p2 * v0 - p0 * v2) + (u2 * d0 - u0 * d2)) / 12.0
+    b2 = v2 + 0.5 * (d0 * v1 - d1 * v0) + ((p0 * v1 - p1 * v0) + (u0 * d1 - u1 * d0)) / 12.0
+    return f0, f1, f2, b0, b1, b2
+
+
 def strapdown_step(q_nb: Quat, dtheta: Vec, dv: Vec, dtheta_prev: Vec, dtheta_prev2: Vec, dv_prev: Vec,
                    zeta_n: Vec) -> tuple[Quat, Vec]:
     """One sample of blocks 8 and 10: ``(q_nb after the sample, dv_n)``.
@@ -127,7 +146,7 @@ def strapdown_step(q_nb: Quat, dtheta: Vec, dv: Vec, dtheta_prev: Vec, dtheta_pr
     The same operations, in the same order, as ``dv_n = rotate(q_nb, sculling_dv(dtheta, dv,
     dtheta_prev, dv_prev))`` and ``qnormalize(attitude_update(q_nb, coning_rotation(dtheta,
     dtheta_prev, dtheta_prev2), zeta_n))``, written out in one function: at 200 Hz the nine
-    calls cost more than their arithmetic. ``tests/test_speed_strapdown.py`` pins it bit for
+    calls cost more than their arithmetic. ``tests/test_speed_kernels.py`` pins it bit for
     bit against those functions.
     """
     d0, d1, d2 = dtheta
@@ -135,15 +154,8 @@ def strapdown_step(q_nb: Quat, dtheta: Vec, dv: Vec, dtheta_prev: Vec, dtheta_pr
     r0, r1, r2 = dtheta_prev2
     v0, v1, v2 = dv
     u0, u1, u2 = dv_prev
-    # eq. (8): coning_rotation
-    k1, k2 = 7.0 / 60.0, 1.0 / 60.0
-    f0 = d0 + k1 * (p1 * d2 - p2 * d1) - k2 * (r1 * d2 - r2 * d1)
-    f1 = d1 + k1 * (p2 * d0 - p0 * d2) - k2 * (r2 * d0 - r0 * d2)
-    f2 = d2 + k1 * (p0 * d1 - p1 * d0) - k2 * (r0 * d1 - r1 * d0)
-    # block 8: sculling_dv, then rotate with the attitude at the start of the interval
-    b0 = v0 + 0.5 * (d1 * v2 - d2 * v1) + ((p1 * v2 - p2 * v1) + (u1 * d2 - u2 * d1)) / 12.0
-    b1 = v1 + 0.5 * (d2 * v0 - d0 * v2) + ((p2 * v0 - p0 * v2) + (u2 * d0 - u0 * d2)) / 12.0
-    b2 = v2 + 0.5 * (d0 * v1 - d1 * v0) + ((p0 * v1 - p1 * v0) + (u0 * d1 - u1 * d0)) / 12.0
+    f0, f1, f2, b0, b1, b2 = _coning_sculling(d0, d1, d2, p0, p1, p2, r0, r1, r2, v0, v1, v2, u0, u1, u2)
+    # block 8: rotate with the attitude at the start of the interval
     w, x, y, z = q_nb
     tx = 2.0 * (y * b2 - z * b1)
     ty = 2.0 * (z * b0 - x * b2)
@@ -190,13 +202,7 @@ def strapdown_block(q_nb: Quat, dtheta: np.ndarray, dv: np.ndarray, dtheta_prev:
     u = np.vstack((dv_prev, dv[:-1]))
     p0, p1, p2, r0, r1, r2, u0, u1, u2 = p[:, 0], p[:, 1], p[:, 2], r[:, 0], r[:, 1], r[:, 2], u[:, 0], u[:, 1], u[:, 2]
     v0, v1, v2 = dv[:, 0], dv[:, 1], dv[:, 2]
-    k1, k2 = 7.0 / 60.0, 1.0 / 60.0
-    f0 = d0 + k1 * (p1 * d2 - p2 * d1) - k2 * (r1 * d2 - r2 * d1)
-    f1 = d1 + k1 * (p2 * d0 - p0 * d2) - k2 * (r2 * d0 - r0 * d2)
-    f2 = d2 + k1 * (p0 * d1 - p1 * d0) - k2 * (r0 * d1 - r1 * d0)
-    b0 = v0 + 0.5 * (d1 * v2 - d2 * v1) + ((p1 * v2 - p2 * v1) + (u1 * d2 - u2 * d1)) / 12.0
-    b1 = v1 + 0.5 * (d2 * v0 - d0 * v2) + ((p2 * v0 - p0 * v2) + (u2 * d0 - u0 * d2)) / 12.0
-    b2 = v2 + 0.5 * (d0 * v1 - d1 * v0) + ((p0 * v1 - p1 * v0) + (u0 * d1 - u1 * d0)) / 12.0
+    f0, f1, f2, b0, b1, b2 = _coning_sculling(d0, d1, d2, p0, p1, p2, r0, r1, r2, v0, v1, v2, u0, u1, u2)
     a2 = 0.25 * (f0 * f0 + f1 * f1 + f2 * f2)
     s = 0.5 * (1.0 - a2 / 6.0)
     body = np.column_stack((1.0 - 0.5 * a2, s * f0, s * f1, s * f2)).tolist()
