@@ -280,6 +280,11 @@ def service_latency(d: dict) -> list[list[str]]:
            f"({d.get('duration_s', '?')} s, {d.get('scenario', '')}; smoother and zenoh active)")
     gaps = (f"max {num(d['gap_ms_max'], '.1f')} ms, {d.get('gaps_over_20ms', '?')} over 20 ms; the IMU input's own "
             f"gaps: max {num(d.get('input_gap_ms_max'), '.1f')} ms, {d.get('input_gaps_over_20ms', '?')} over 20 ms")
+    og = d.get("output_gaps")
+    if og:
+        gaps += (f"; {og['made_by_sender']} of the output gaps while the sensors' stand-in itself sent no frame "
+                 f"for over 20 ms (its largest gap {num(og['sender_gap_ms_max'], '.1f')} ms), the daemon's own: "
+                 f"{og['daemon_own']}")
     return [["service latency, IMU sample arrival to telegram written", lat, "latency"],
             ["output gaps at 200 Hz", gaps, "latency"]]
 
