@@ -349,12 +349,9 @@ class GnssAiding:
         dates its epoch at the next IMU sample either way). Increments past ``t`` in the outbox
         make it a batch, as a record before them would have.
         """
-        if t >= self._t_posted or not self._outbox:
-            self._post(kind, *payload)
-            self._epoch_waiting = True
-            return
-        j = max((i for i, (k, _) in enumerate(self._outbox) if k == "imu"), default=None)
-        if j is None:
+        j = max((i for i, (k, _) in enumerate(self._outbox) if k == "imu"), default=None) \
+            if t < self._t_posted else None
+        if j is None:                       # no increments past t queued: the record waits for them
             self._post(kind, *payload)
             self._epoch_waiting = True
             return

@@ -13,7 +13,7 @@ one at the start of the next segment, or, in the daemon, the one after the
 sample's telegrams, so that no record's work (nor the NMEA decoding, nor the
 smoother hand-over) sits between a sample and its telegram. Its message to the
 smoother is put back in time order among the IMU increments already queued
-(:meth:`GnssAiding.on_fix`), so the smoother sees the same sequence as if the
+(``GnssAiding._post_at``), so the smoother sees the same sequence as if the
 record had come before that sample.
 """
 from __future__ import annotations
