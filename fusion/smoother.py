@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 
 from . import earth
 from .gnss_factors import heading_factor, velocity_factor
+from .smoother_terms import RateHistory, first_true, lever_velocity_b, rotation_compensated
 from .types import GnssFix, GnssVelocity, Heading
 
 Array = NDArray[np.float64]
@@ -114,80 +115,6 @@ class _Epoch:
     headings: list[Heading] = field(default_factory=list)
 
 
-def _cross3(a: Array, b: Array) -> Array:
-    """``a x b`` of two 3-vectors: the products and differences of ``np.cross``, without its set-up."""
-    a0, a1, a2 = a.tolist()
-    b0, b1, b2 = b.tolist()
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
-
-
-def lever_velocity_b(w_ib_b: Array, R_n0b: Array, w_ie_n0: Array, lever_b: Array) -> Array:
-    """Velocity of the antenna over ground relative to the IMU, in body axes [m/s] (3,).
-
-    ``(w_ib - C_bn0 w_ie) x L``: the gyro senses the Earth rate as well, which does not move
-    the antenna over the ground (7.3e-5 rad/s on an 18 m arm: 1.3 mm/s, turning with heading).
-    """
-    return _cross3(np.asarray(w_ib_b - R_n0b.T @ w_ie_n0, dtype=float), np.asarray(lever_b, dtype=float))
-
-
-def _rotation_compensated(dtheta_b: Array, dv_b: Array) -> Array:
-    """Velocity increments (N, 3) in the body axes at the start of each interval [m/s].
-
-    gtsam's preintegration rotates each sample's specific force with the attitude at the
-    start of the interval (``v += R_k a dt``), while an integrating accelerometer's ``dv``
-    is summed in axes that turn by ``dtheta`` during it; the first-order rotation term of
-    the sculling integral, ``dv + 1/2 dtheta x dv``, puts it in the start axes. Left out,
-    the roll and pitch of a seaway appear as a tilt lagging by half a sample (0.0025 deg at
-    1 deg/s of roll and 200 Hz: 0.04 mg of false wave-frequency horizontal acceleration;
-    negligible at sea at 200 Hz, not at lower IMU rates or on a fast craft).
-    """
-    return dv_b + 0.5 * _cross_rows(dtheta_b, dv_b)
-
-
-def _cross_rows(a: Array, b: Array) -> Array:
-    """Row-wise ``a x b`` of (N, 3) arrays: the products and differences of ``np.cross``, without its set-up."""
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    np.subtract(a1 * b2, a2 * b1, out=out[:, 0])
-    np.subtract(a2 * b0, a0 * b2, out=out[:, 1])
-    np.subtract(a0 * b1, a1 * b0, out=out[:, 2])
-    return out
-
-
-class _RateHistory:
-    """The last ``keep`` interval-mean gyro rates and their mid-interval times, as arrays.
-
-    Filled a run of samples at a time (:meth:`add`); ``extend`` takes ``(t, w)`` pairs.
-    """
-
-    def __init__(self, keep: int) -> None:
-        self.keep = keep
-        self.t = np.empty(0)
-        self.w = np.empty((0, 3))
-
-    def add(self, t_mid: Array, w: Array) -> None:
-        """Rates ``w`` (N, 3) [rad/s] centred at ``t_mid`` (N,) [s], appended in order."""
-        if t_mid.size:
-            self.t = np.concatenate((self.t, t_mid))[-self.keep:]
-            self.w = np.concatenate((self.w, w))[-self.keep:]
-
-    def extend(self, pairs: object) -> None:
-        items = list(pairs)  # type: ignore[call-overload]
-        if items:
-            self.add(np.array([p[0] for p in items], dtype=float), np.array([p[1] for p in items], dtype=float))
-
-    def __len__(self) -> int:
-        return int(self.t.size)
-
-
-def _first(mask: NDArray[np.bool_]) -> int:
-    """Index of the first True of ``mask``, or its length."""
-    hits = np.flatnonzero(mask)
-    return int(hits[0]) if hits.size else int(mask.size)
-
-
 class GnssSmoother:
     """Push-based fixed-lag smoother; see the module docstring."""
 
@@ -199,7 +126,7 @@ class GnssSmoother:
         self.t_state = -math.inf
         self.t_imu = -math.inf
         self.w_b = np.zeros(3)
-        self._rates = _RateHistory(RATES_KEPT)       # (mid-interval time, rate) of the latest samples
+        self._rates = RateHistory(RATES_KEPT)       # (mid-interval time, rate) of the latest samples
         self._w_ie_n0 = np.zeros(3)                  # Earth rate in n0 (set at the first fix)
         self.pim: gtsam.PreintegratedImuMeasurements | None = None
         self.bias = gtsam.imuBias.ConstantBias()
@@ -289,7 +216,7 @@ class GnssSmoother:
         dts[0] = t_a[0] - self.t_imu
         np.subtract(t_a[1:], t_a[:-1], out=dts[1:])
         with np.errstate(divide="ignore", invalid="ignore"):
-            w_all, f_all = dtheta_b / dts[:, None], _rotation_compensated(dtheta_b, dv_b) / dts[:, None]
+            w_all, f_all = dtheta_b / dts[:, None], rotation_compensated(dtheta_b, dv_b) / dts[:, None]
         t_l, n, i = t_a.tolist(), t_a.size, 0
         while i < n:
             k = self._next_state_sample(t_a, i)
@@ -309,9 +236,9 @@ class GnssSmoother:
         """The first sample from ``i`` on that must wait for a state (the pending epoch's, or a
         coasting one after ``max_state_interval_s``); ``t.size`` if none does."""
         if self.pending is not None:
-            return i + _first(t[i:] > self.pending.t)
+            return i + first_true(t[i:] > self.pending.t)
         if self.initialised:
-            return i + _first(t[i:] - self.t_state > self.cfg.max_state_interval_s)
+            return i + first_true(t[i:] - self.t_state > self.cfg.max_state_interval_s)
         return t.size
 
     def _integrate(self, t: Array, dts: Array, w_all: Array, f_all: Array, i: int, k: int) -> None:

@@ -5,7 +5,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from seapath.fusion import earth
-from seapath.fusion.smoother import GnssSmoother, SmootherConfig, _rotation_compensated, lever_velocity_b
+from seapath.fusion.smoother import GnssSmoother, SmootherConfig
+from seapath.fusion.smoother_terms import lever_velocity_b, rotation_compensated
 
 
 def test_rotation_term_puts_the_velocity_increment_in_the_start_axes():
@@ -15,7 +16,7 @@ def test_rotation_term_puts_the_velocity_increment_in_the_start_axes():
     w, f, dt = np.array([0.3, -0.2, 0.1]), np.array([0.5, 0.2, -9.8]), 0.005
     tau = (np.arange(2000) + 0.5) / 2000 * dt
     exact = np.mean(Rotation.from_rotvec(np.outer(tau, w)).apply(f), axis=0) * dt
-    got = _rotation_compensated(w[None] * dt, f[None] * dt)[0]
+    got = rotation_compensated(w[None] * dt, f[None] * dt)[0]
     assert np.linalg.norm(got - exact) < 1e-3 * np.linalg.norm(f * dt - exact)
 
 

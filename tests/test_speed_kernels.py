@@ -5,7 +5,8 @@ import numpy as np
 
 from seapath.fusion import earth
 from seapath.fusion.mru import Mru, MruConfig
-from seapath.fusion.smoother import GnssSmoother, SmootherConfig, _cross_rows, _RateHistory, lever_velocity_b
+from seapath.fusion.smoother import GnssSmoother, SmootherConfig
+from seapath.fusion.smoother_terms import RateHistory, cross_rows, lever_velocity_b
 from seapath.fusion.strapdown import (attitude_update, coning_rotation, qnormalize, rotate, sculling_dv,
                                       strapdown_block, strapdown_step)
 
@@ -29,13 +30,13 @@ def test_strapdown_step_is_the_composition_of_the_kernels_bit_for_bit():
 def test_row_cross_product_matches_numpy_bit_for_bit():
     rng = np.random.default_rng(1)
     a, b = rng.standard_normal((500, 3)), rng.standard_normal((500, 3))
-    assert np.array_equal(_cross_rows(a, b), np.cross(a, b))
+    assert np.array_equal(cross_rows(a, b), np.cross(a, b))
     w, R, w_ie, lever = rng.standard_normal(3), rng.standard_normal((3, 3)), rng.standard_normal(3), rng.standard_normal(3)
     assert np.array_equal(lever_velocity_b(w, R, w_ie, lever), np.cross(w - R.T @ w_ie, lever))
 
 
 def test_rate_history_keeps_the_latest_rates_in_order():
-    h = _RateHistory(5)
+    h = RateHistory(5)
     h.add(np.arange(3.0), np.arange(9.0).reshape(3, 3))
     h.extend(zip([3.0, 4.0, 5.0], np.arange(9.0, 18.0).reshape(3, 3)))
     assert len(h) == 5

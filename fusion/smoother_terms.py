@@ -1,0 +1,83 @@
+"""The smoother's terms made of the MRU's increments: start-axes velocity increments,
+the antenna's lever-arm velocity, and the history of gyro rates it is fitted to.
+
+Pure numpy on (N, 3) arrays, shared by :mod:`seapath.fusion.smoother` and its tests.
+The cross products are written out as ``np.cross`` computes them (the same bits)
+without its per-call set-up: they run at every state and every IMU run.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .strapdown import cross
+
+Array = NDArray[np.float64]
+
+
+def lever_velocity_b(w_ib_b: Array, R_n0b: Array, w_ie_n0: Array, lever_b: Array) -> Array:
+    """Velocity of the antenna over ground relative to the IMU, in body axes [m/s] (3,).
+
+    ``(w_ib - C_bn0 w_ie) x L``: the gyro senses the Earth rate as well, which does not move
+    the antenna over the ground (7.3e-5 rad/s on an 18 m arm: 1.3 mm/s, turning with heading).
+    """
+    w = np.asarray(w_ib_b - R_n0b.T @ w_ie_n0, dtype=float).tolist()
+    return np.array(cross(w, np.asarray(lever_b, dtype=float).tolist()))     # np.cross's products, no set-up
+
+
+def rotation_compensated(dtheta_b: Array, dv_b: Array) -> Array:
+    """Velocity increments (N, 3) in the body axes at the start of each interval [m/s].
+
+    gtsam's preintegration rotates each sample's specific force with the attitude at the
+    start of the interval (``v += R_k a dt``), while an integrating accelerometer's ``dv``
+    is summed in axes that turn by ``dtheta`` during it; the first-order rotation term of
+    the sculling integral, ``dv + 1/2 dtheta x dv``, puts it in the start axes. Left out,
+    the roll and pitch of a seaway appear as a tilt lagging by half a sample (0.0025 deg at
+    1 deg/s of roll and 200 Hz: 0.04 mg of false wave-frequency horizontal acceleration;
+    negligible at sea at 200 Hz, not at lower IMU rates or on a fast craft).
+    """
+    return dv_b + 0.5 * cross_rows(dtheta_b, dv_b)
+
+
+def cross_rows(a: Array, b: Array) -> Array:
+    """Row-wise ``a x b`` of (N, 3) arrays: the products and differences of ``np.cross``, without its set-up."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    np.subtract(a1 * b2, a2 * b1, out=out[:, 0])
+    np.subtract(a2 * b0, a0 * b2, out=out[:, 1])
+    np.subtract(a0 * b1, a1 * b0, out=out[:, 2])
+    return out
+
+
+class RateHistory:
+    """The last ``keep`` interval-mean gyro rates and their mid-interval times, as arrays.
+
+    Filled a run of samples at a time (:meth:`add`); ``extend`` takes ``(t, w)`` pairs.
+    """
+
+    def __init__(self, keep: int) -> None:
+        self.keep = keep
+        self.t = np.empty(0)
+        self.w = np.empty((0, 3))
+
+    def add(self, t_mid: Array, w: Array) -> None:
+        """Rates ``w`` (N, 3) [rad/s] centred at ``t_mid`` (N,) [s], appended in order."""
+        if t_mid.size:
+            self.t = np.concatenate((self.t, t_mid))[-self.keep:]
+            self.w = np.concatenate((self.w, w))[-self.keep:]
+
+    def extend(self, pairs: object) -> None:
+        items = list(pairs)  # type: ignore[call-overload]
+        if items:
+            self.add(np.array([p[0] for p in items], dtype=float), np.array([p[1] for p in items], dtype=float))
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+
+def first_true(mask: NDArray[np.bool_]) -> int:
+    """Index of the first True of ``mask``, or its length."""
+    hits = np.flatnonzero(mask)
+    return int(hits[0]) if hits.size else int(mask.size)
