@@ -46,6 +46,7 @@ from .calibration import ImuCalibration
 from .gyro_kf import GyroErrorKf, GyroKfNoise
 from .mru_block import BlockBuilder, MruBlock
 from .rotation import quat_to_dcm
+from .speedlog import SpeedLogState
 from .strapdown import (Quat, Vec, cross, euler_to_quat, exp_series, qmul, qnormalize, quat_to_euler, rotate,
                         strapdown_block, strapdown_step)
 from .types import CourseOverGround, Heading, SpeedLog
@@ -97,27 +98,6 @@ class MruConfig:
                 raise ValueError(f"MruConfig.{name} must be a positive finite number, found {v!r}")
 
 
-class _SpeedLogState:
-    """Latest speed-log speeds and their filtered time derivatives."""
-
-    def __init__(self, tau_s: float) -> None:
-        self.tau_s = tau_s
-        self.t = -math.inf
-        self.u = self.w = math.nan
-        self.du = self.dw = 0.0
-
-    def add(self, m: SpeedLog) -> None:
-        w = m.transverse if math.isfinite(m.transverse) else 0.0
-        dt = m.t - self.t
-        if math.isfinite(self.u) and 0.0 < dt < 10.0:
-            k = dt / (self.tau_s + dt)
-            self.du += k * ((m.longitudinal - self.u) / dt - self.du)
-            self.dw += k * ((w - self.w) / dt - self.dw)
-        elif not (0.0 < dt < 10.0):
-            self.du = self.dw = 0.0
-        self.t, self.u, self.w = m.t, m.longitudinal, w
-
-
 RUN_MIN_SAMPLES = 8     # blocks from this size on take the run path (Mru._run)
 
 
@@ -165,7 +145,7 @@ class Mru:
         self._heading_n = 0
         self._heading_var = cfg.heading_sigma_rad**2
         self._tilt_ms = cfg.tilt_sigma0_rad**2
-        self._speedlog = _SpeedLogState(cfg.speedlog_derivative_tau_s)
+        self._speedlog = SpeedLogState(cfg.speedlog_derivative_tau_s)
         self._course: CourseOverGround | None = None
         self._last_heading_meas: Heading | None = None
         self._last_mag_b: Vec | None = None
@@ -415,16 +395,6 @@ class Mru:
         self._acc_n += 1
         self._acc_time += dt
 
-    def _manoeuvre_acceleration_n(self, t: float, heading: float, yaw_rate: float) -> Vec:
-        """Eq. (12): horizontal kinematic acceleration from the speed log and the yaw rate."""
-        s = self._speedlog
-        if not (self.cfg.use_speedlog and math.isfinite(s.u) and t - s.t < self.cfg.speedlog_timeout_s):
-            return (0.0, 0.0, 0.0)
-        ax = s.du - yaw_rate * s.w
-        ay = s.dw + yaw_rate * s.u
-        ch, sh = math.cos(heading), math.sin(heading)
-        return (ch * ax - sh * ay, sh * ax + ch * ay, 0.0)
-
     def _coriolis_n(self) -> Vec:
         """(2 w_ie + w_en) x v: the part of specific force that is not vessel acceleration."""
         v = self._velocity_estimate()
@@ -435,13 +405,9 @@ class Mru:
         return cross((w_ie[0] + w[0], w_ie[1] + w[1], w_ie[2] + w[2]), v)
 
     def _velocity_estimate(self) -> Vec | None:
-        if self._vel_n is not None:
+        if self._vel_n is not None or self.t_prev is None:
             return self._vel_n
-        s = self._speedlog
-        if math.isfinite(s.u) and self.t_prev is not None and self.t_prev - s.t < self.cfg.speedlog_timeout_s:
-            h = self.euler()[2]
-            return (math.cos(h) * s.u - math.sin(h) * s.w, math.sin(h) * s.u + math.cos(h) * s.w, 0.0)
-        return None
+        return self._speedlog.velocity_n(self.t_prev, self.euler()[2], self.cfg.speedlog_timeout_s)
 
     # ------------------------------------------------------------------ block 12
     def _filter_step(self, t: float, w_b: Vec) -> None:
@@ -453,7 +419,8 @@ class Mru:
         lever_v = self._lever_velocity_n(w_b)
         lv0 = self._lever_v_start
         f = [(self._acc_f[i] + lever_v[i] - lv0[i]) / T for i in range(3)]      # eq. (11)
-        man = self._manoeuvre_acceleration_n(t, heading, yaw_rate)
+        man = self._speedlog.acceleration_n(t, heading, yaw_rate, self.cfg.speedlog_timeout_s) \
+            if self.cfg.use_speedlog else (0.0, 0.0, 0.0)
         cor = self._coriolis_n()
         fN = f[0] - man[0] - cor[0]
         fE = f[1] - man[1] - cor[1]
