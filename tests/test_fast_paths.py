@@ -20,6 +20,7 @@ from seapath.fusion.lever import MotionConfig, MotionPoints, lever_terms, place
 from seapath.fusion.navigator import PositionTracker
 from seapath.fusion.rotation import euler_to_dcm
 from seapath.fusion.types import GnssFix
+from simrun import blocks, transit_processor
 
 MODULES = (heave_delayed, heave_auto, lever, navigator)
 
@@ -168,27 +169,9 @@ def test_position_tracker_same_bits(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def _processor_run(defer: bool, seconds: float) -> tuple[list, list]:
     """One-sample pushes through a Processor as the daemon makes them (settle after each)."""
-    from dataclasses import replace
-
-    from seapath import config as config_mod
-    from seapath.io.nmea_in import NmeaDecoder, NmeaGnssAssembler
-    from seapath.processor import Processor
-    from seapath.sources import SimulatorSource
-
-    cfg = config_mod.Config()
-    src = SimulatorSource(replace(cfg.source, scenario="transit", seed=3))
-    cfg = src.adjust_config(cfg)
-    proc = Processor(cfg, None, smoother="off")
-    proc.defer_motion = defer
-    dec, asm = NmeaDecoder(), NmeaGnssAssembler()
+    src, proc, dec, asm = transit_processor(seed=3, smoother="off", defer_motion=defer)
     sols, snaps, deferred, kf_waited = [], [], 0, 0
-    t0 = None
-    while True:
-        b = src.next_block()
-        t0 = float(b.imu.t[0]) if t0 is None else t0
-        if b.imu.t[0] - t0 >= seconds:
-            break
-        events = [e for t, line in b.lines for e in asm.feed(dec.decode(line, t))]
+    for b, events in blocks(src, dec, asm, seconds):
         for i in range(b.imu.t.size):
             sol = proc.push(b.imu.slice(i, i + 1), events if i == 0 else [])
             deferred += sol.motion is None        # the rest of the block waits for finish()

@@ -22,6 +22,7 @@ from seapath.io.imu_frame import ImuFrameEncoder
 from seapath.io.inputs import InputPipeline, InputSpec
 from seapath.io.nmea import sentence
 from seapath.io.transports import Chunk
+from simrun import blocks, transit_processor
 
 OFFSET = 5000.0
 GGA = sentence("GPGGA,123456.00,6326.12340,N,01023.45670,E,2,12,0.8,12.34,M,39.87,M,,").encode() + b"\r\n"
@@ -109,26 +110,12 @@ def test_a_record_handed_over_after_the_sample_that_passes_it_keeps_its_place() 
 
 def _run(one_sample: bool, seconds: float = 30.0) -> tuple[list, dict]:
     """The transit with GNSS lines dated between samples; daemon schedule or whole blocks."""
-    from seapath import config as config_mod
-    from seapath.io.nmea_in import NmeaDecoder, NmeaGnssAssembler
-    from seapath.processor import Processor, SolutionBlock
-    from seapath.sources import SimulatorSource
+    from seapath.processor import SolutionBlock
 
-    cfg = config_mod.Config()
-    src = SimulatorSource(replace(cfg.source, scenario="transit", seed=2))
-    cfg = src.adjust_config(cfg)
-    proc = Processor(cfg, None, smoother="inline")
-    proc.defer_motion = one_sample
-    dec, asm = NmeaDecoder(), NmeaGnssAssembler()
+    src, proc, dec, asm = transit_processor(seed=2, smoother="inline", defer_motion=one_sample)
     sols, applied_in_push = [], 0
-    t0 = None
-    while True:
-        b = src.next_block()
-        t0 = float(b.imu.t[0]) if t0 is None else t0
-        if b.imu.t[0] - t0 >= seconds:
-            break
-        # lines received 2.5 ms after their epoch: inside the span of the next sample
-        events = [e for t, line in b.lines for e in asm.feed(dec.decode(line, t + 0.0025))]
+    # lines received 2.5 ms after their epoch: inside the span of the next sample
+    for b, events in blocks(src, dec, asm, seconds, line_delay_s=0.0025):
         if not one_sample:
             sols.append(proc.push(b.imu, events))
             continue
@@ -149,11 +136,11 @@ def _run(one_sample: bool, seconds: float = 30.0) -> tuple[list, dict]:
 
 def test_one_sample_pushes_with_records_after_the_telegrams_give_the_bits_of_whole_blocks() -> None:
     (daemon,), st_d = _run(True)
-    (blocks,), st_b = _run(False)
+    (whole,), st_b = _run(False)
     assert st_d["applied_in_push"] == 0                      # no record between a sample and its telegrams
     assert st_d["events"] == st_b["events"] > 500
     assert st_d["smoother_feedback"] == st_b["smoother_feedback"] > 50
     assert st_d.get("smoother_errors", 0) == 0
     for f in ("roll", "pitch", "heading", "lat", "lon", "h", "heave"):
-        a, b = getattr(daemon, f), getattr(blocks, f)
+        a, b = getattr(daemon, f), getattr(whole, f)
         assert a.shape == b.shape and np.array_equal(a, b, equal_nan=True), f
