@@ -485,7 +485,7 @@ class Mru:
             self.cfg.use_magnetometer and math.isfinite(self.cfg.magnetic_variation_rad))
 
     def apply_external_attitude(self, eps_n: Array, cov_n: Array, gyro_bias_b: Array, accel_bias_b: Array,
-                                t: float, hold_s: float = 2.0) -> None:
+                                t: float, hold_s: float = 2.0) -> Array | None:
         """Attitude error measured by the GNSS smoother (the Seapath extension of block 11).
 
         ``eps_n`` is the rotation carrying this core's attitude at the smoother's epoch
@@ -495,11 +495,16 @@ class Mru:
         attitude, its covariance ``cov_n`` (block 12 is reset to it) and its gyro and
         accelerometer biases, and pauses its own gravity and heading measurements for
         ``hold_s``. When the smoother falls silent, block 12 carries on from there.
+
+        Returns the rotation applied (a DCM, exactly orthonormal; ``None`` if nothing was
+        applied): the caller's attitude history must compose this one, not ``eps_n``'s
+        matrix, or the difference compounds from one late estimate to the next.
         """
         self.finish_step()
         if not self._levelled or not np.all(np.isfinite(eps_n)):
-            return
-        self.q = qnormalize(qmul(exp_series((float(eps_n[0]), float(eps_n[1]), float(eps_n[2]))), self.q))
+            return None
+        dq = qnormalize(exp_series((float(eps_n[0]), float(eps_n[1]), float(eps_n[2]))))
+        self.q = qnormalize(qmul(dq, self.q))
         P = np.zeros((6, 6))
         P[0:3, 0:3] = 0.5 * (cov_n + cov_n.T) + np.eye(3) * (0.001 * DEG) ** 2
         P[3:6, 3:6] = np.eye(3) * (0.001 * DEG) ** 2
@@ -510,6 +515,7 @@ class Mru:
         self.external_until = t + hold_s
         self.heading_known = True
         self.counters["external_updates"] = self.counters.get("external_updates", 0) + 1
+        return quat_to_dcm(dq)
 
     # ------------------------------------------------------------------ alignment
     def _level(self, dt: float, f_n: Vec, w_b: Vec) -> None:

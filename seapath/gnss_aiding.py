@@ -332,8 +332,7 @@ class GnssAiding:
         # segment's telegrams, so neither the hand-over nor the wait for the smoother process,
         # at most wait_s, is on the sample-to-telegram path). The boundaries depend on the data
         # only, so a recording replays to the same bytes; a late answer is applied when it
-        # comes, counted. Applying an answer a block later was measured to destabilise the
-        # feedback (circle: roll 0.028 -> 0.08 deg, growing); see ARCHITECTURE.md.
+        # comes, counted; an answer epochs late is as good (ARCHITECTURE.md, Feedback).
         if self._epoch_waiting or t[-1] - self._t_batch0 >= self.BATCH_S:
             self._ready = True
 
@@ -418,9 +417,10 @@ class GnssAiding:
                 # MRU's own gravity erection carries roll and pitch, with the last biases
                 dR = e.C_nb @ C_mru.T
                 eps = rotation.quat_to_rotvec(rotation.dcm_to_quat(dR))
-                self.mru.apply_external_attitude(eps, self._cov_att, e.gyro_bias_b, e.accel_bias_b, t_now)
-                self.history.corrected(t_now, dR)
-                self.counters["smoother_feedback"] += 1
+                applied = self.mru.apply_external_attitude(eps, self._cov_att, e.gyro_bias_b, e.accel_bias_b, t_now)
+                if applied is not None:
+                    self.history.corrected(t_now, applied)
+                    self.counters["smoother_feedback"] += 1
             sig_h = math.nan if e.cov_pos_n is None else math.sqrt(e.cov_pos_n[0, 0] + e.cov_pos_n[1, 1])
             self.nav.set_state(e.t, e.lat, e.lon, e.h, e.vel_n, sig_h, gnss_age_s=e.gnss_age_s)
             self.mru.set_velocity(tuple(e.vel_n))
