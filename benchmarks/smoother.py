@@ -47,7 +47,9 @@ def score(run, settle: float) -> dict:
     t = run.solution.t
     m = t >= t[0] + settle
     st = run.processor.gnss.stats() if run.processor.gnss is not None else {}
+    dv = run.solution.vel_n[m] - run.truth.vel_n[m]
     return {"roll_rms": rms(e["roll"][m]), "pitch_rms": rms(e["pitch"][m]), "heading_rms": rms(e["heading"][m]),
+            "velocity_horizontal_rms_mps": rms(np.hypot(dv[:, 0], dv[:, 1])), "velocity_down_rms_mps": rms(dv[:, 2]),
             "roll_max": maxabs(e["roll"][m]), "pitch_max": maxabs(e["pitch"][m]),
             **extra_errors(run, m),
             "update_ms_median": st.get("update_ms_median"), "update_ms_p99": st.get("update_ms_p99"),
@@ -174,6 +176,9 @@ def main() -> None:
               f"{r['horizontal_rms_m']:8.3f} {r['update_ms_median']:8.2f} {r['update_ms_p99']:7.1f} "
               f"{r['fixes_rejected']:8.0f}")
     print(f"targets: roll/pitch <= 0.02 deg, heading <= 0.05 (HDT) / 0.3 (GNSS only), horizontal <= 0.6 m")
+    r = rows["transit, GNSS + HDT"]
+    print(f"output velocity (transit, GNSS + HDT): horizontal RMS {r['velocity_horizontal_rms_mps']:.4f} m/s, "
+          f"down {r['velocity_down_rms_mps']:.4f} m/s")
     print(f"60 s outage {OUTAGE}: horizontal error at its end {outage['horizontal_error_end_m']:.2f} m "
           f"(target 5), roll/pitch RMS in it {outage['roll_rms_in_outage']:.4f}/{outage['pitch_rms_in_outage']:.4f}"
           f" deg (target 0.05), 5 s after {outage['horizontal_error_5s_after_m']:.2f} m")

@@ -9,7 +9,11 @@ moves with the ship's roll and pitch. Assumptions: the MRU attitude is good
   (``L = lever_imu_to_antenna_b``); a GNSS velocity likewise:
   ``v_imu = v_ant - C_nb (omega_b x L)``. Course and speed over ground stand in
   for a velocity when none is given (vertical velocity then 0).
-* Between fixes the position is propagated with the velocity.
+* Between fixes the position is propagated with the velocity. From an estimate
+  of the GNSS smoother (:meth:`PositionTracker.set_state`) it is propagated with the
+  MRU's navigation-frame acceleration as well (:mod:`seapath.fusion.nav_increments`),
+  for at most ``INERTIAL_HORIZON_S``; the increments are then held (a smoother
+  that stopped answering does not turn into free inertial navigation).
 * Without GNSS for ``gnss_timeout_s`` the tracker dead-reckons: with a speed log
   on ``R(heading) [u, w]`` (water-referenced: current shows up as drift), else on the
   last velocity, for at most ``dr_limit_s``; GGA quality is then 6 (estimated).
@@ -49,6 +53,7 @@ from numpy.typing import NDArray
 
 from . import earth
 from .heave_delayed import SMALL_BLOCK
+from .nav_increments import InertialIncrements, Sums
 from .types import CourseOverGround, GnssFix, GnssVelocity, SpeedLog
 
 Array = NDArray[np.float64]
@@ -57,6 +62,9 @@ QUALITY_NONE = 0
 QUALITY_DR = 6
 E = math.e
 BLEND_DONE_M = 0.01     # a blend ends when its offset (and what its rate still carries) is below this
+INERTIAL_HORIZON_S = 3.0   # acceleration increments from an estimate's epoch for this long (then held)
+Offsets = tuple[float, float, float, float, float, float]   # dv north, east, down [m/s]; dp [m]
+_ZERO: Offsets = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -156,6 +164,9 @@ class PositionTracker:
         self._output_valid = False          # the last output had a position
         self._snap_next = False             # no position was out at the last fix: take the next as it is
         self._coasting = False              # the anchor is dead reckoning or an estimate without fixes
+        self.inertial = InertialIncrements()
+        self._ref: tuple[float, Sums] | None = None      # the anchor's epoch and sums (a smoother estimate)
+        self._ref_last: tuple[float, Offsets] | None = None   # the latest offsets within the horizon
 
     # ---------------------------------------------------------------- measurements
     def set_state(self, t: float, lat: float, lon: float, h: float, vel_n: Array, sigma_h: float,
@@ -166,7 +177,9 @@ class PositionTracker:
         if math.isfinite(sigma_h):
             self.sigma_fix = sigma_h
         coasting = gnss_age_s > self.gnss_timeout_s
-        self._move_anchor((t, lat, lon, h), np.asarray(vel_n, dtype=float), self._coasting and not coasting)
+        sums = self.inertial.at(t)
+        self._move_anchor((t, lat, lon, h), np.asarray(vel_n, dtype=float), self._coasting and not coasting,
+                          None if sums is None else (t, sums))
         self._coasting = coasting
         self.vel_known = True
         self.t_vel = t
@@ -196,8 +209,9 @@ class PositionTracker:
         self._coasting = False
 
     def _move_anchor(self, anchor: tuple[float, float, float, float], vel_n: Array,
-                     back_from_coasting: bool) -> None:
-        """Re-anchor; back from coasting, a step beyond the fix's sigma starts a blend (any joins one).
+                     back_from_coasting: bool, ref: tuple[float, Sums] | None = None) -> None:
+        """Re-anchor (``ref``: its acceleration sums); back from coasting, a step beyond the
+        fix's sigma starts a blend (any joins one).
 
         The step is measured at the last output made (the anchor may be older: the smoother
         answers after the segment that made its state)."""
@@ -206,8 +220,9 @@ class PositionTracker:
             self._end_blend(t_ref)
             self._snap_next = False
         elif self.blend is not None or back_from_coasting:
-            old = _advance(self.anchor, self.vel_n, t_ref)
-            new = _advance(anchor, vel_n, t_ref)
+            old = _shifted(self.anchor, _advance(self.anchor, self.vel_n, t_ref), self._offsets([t_ref])[0])
+            new = _shifted(anchor, _advance(anchor, vel_n, t_ref),
+                           _offsets_from(ref, None, [t_ref], self.inertial)[0][0])
             rm, rn = (float(r) for r in earth.radii(new[0]))
             jump = np.array([(old[0] - new[0]) * (rm + new[2]), (old[1] - new[1]) * (rn + new[2]) * math.cos(new[0])])
             before, sigma = self.blend, self._blend_sigma()
@@ -221,6 +236,7 @@ class PositionTracker:
                     self.blends.append(BlendEpisode(t_ref, x_h, sigma))
         self.anchor = anchor
         self.vel_n = vel_n
+        self._ref, self._ref_last = ref, None
 
     def _blend_sigma(self) -> float:
         """The fix's horizontal 1-sigma, else the estimator's, else 1 m (GGA without GST)."""
@@ -254,6 +270,7 @@ class PositionTracker:
 
     def _set_velocity(self, t: float, vel: Array, from_gnss: bool = True) -> None:
         self._reanchor(t)
+        self._ref = self._ref_last = None      # a velocity of its own: no increments on it
         self.vel_n = vel
         self.vel_known = True
         self.t_vel = t
@@ -262,11 +279,17 @@ class PositionTracker:
     def _reanchor(self, t: float) -> None:
         if self.anchor is None:
             return
-        lat, lon, h = self._position_at(np.array([t]))
-        self.anchor = (t, float(lat[0]), float(lon[0]), float(h[0]))
+        lat, lon, h = _shifted(self.anchor, _advance(self.anchor, self.vel_n, t), self._offsets([t])[0])
+        self.anchor = (t, float(lat), float(lon), float(h))
 
-    def _position_at(self, t: Array) -> tuple[Array, Array, Array]:
-        return _advance(self.anchor, self.vel_n, t)  # type: ignore[arg-type]
+    def add_acceleration(self, t: Array, f_n: Array, a_down: Array) -> None:
+        """The MRU's navigation-frame specific force ``f_n`` and ``a_down = f_d + g`` at ``t``."""
+        self.inertial.add(t, f_n, a_down)
+
+    def _offsets(self, t: list[float]) -> list[Offsets]:
+        """Velocity and position offsets at ``t`` from the acceleration since the anchor's epoch."""
+        rows, self._ref_last = _offsets_from(self._ref, self._ref_last, t, self.inertial)
+        return rows
 
     # ---------------------------------------------------------------- outputs
     def gnss_ok(self, t: float) -> bool:
@@ -292,7 +315,9 @@ class PositionTracker:
             v_dr = self.dead_reckoning_velocity(heading_now)
             if v_dr is not None and np.any(v_dr != self.vel_n):
                 self._set_velocity(float(t[0]), v_dr, from_gnss=False)
-        nb = self._propagate_small(t.tolist()) if n <= SMALL_BLOCK else self._propagate_arrays(t)
+        t_l = t.tolist()
+        offs = self._offsets(t_l) if self._ref is not None else None
+        nb = self._propagate_small(t_l, offs) if n <= SMALL_BLOCK else self._propagate_arrays(t, offs)
         self._output_valid = bool(nb.quality[-1] != QUALITY_NONE)
         dt = float(t[0]) - self._t_out
         if 0.0 < dt < 0.1:
@@ -325,10 +350,10 @@ class PositionTracker:
         if self.blends and math.isnan(self.blends[-1].t_within_sigma):
             self.blends[-1].t_within_sigma = t
 
-    def _propagate_arrays(self, t: Array) -> NavBlock:
+    def _propagate_arrays(self, t: Array, offs: list[Offsets] | None) -> NavBlock:
         """:meth:`propagate` on arrays (blocks longer than ``SMALL_BLOCK``), before any blend."""
         n = t.size
-        lat, lon, h = self._position_at(t)
+        lat, lon, h = _advance(self.anchor, self.vel_n, t)  # type: ignore[arg-type]
         ages = t - self.t_fix
         quality = np.where(ages <= self.gnss_timeout_s, self.quality_fix,
                            np.where(ages <= self.gnss_timeout_s + self.dr_limit_s, QUALITY_DR, QUALITY_NONE))
@@ -337,13 +362,17 @@ class PositionTracker:
                                   self.dr_growth * np.maximum(ages - self.gnss_timeout_s, 0.0)))
         bad = quality == QUALITY_NONE
         vel = np.tile(self.vel_n if self.vel_known else np.full(3, math.nan), (n, 1))
+        if offs is not None:
+            o = np.array(offs)
+            lat, lon, h = _shifted(self.anchor, (lat, lon, h), (o[:, 0], o[:, 1], o[:, 2], o[:, 3], o[:, 4], o[:, 5]))
+            vel = vel + o[:, :3]
         if bad.any():
             lat, lon, h = (np.where(bad, math.nan, x) for x in (lat, lon, h))
             vel[bad] = math.nan
             sigma = np.where(bad, math.nan, sigma)
         return NavBlock(lat, lon, h, vel, quality.astype(int), sigma)
 
-    def _propagate_small(self, t: list[float]) -> NavBlock:
+    def _propagate_small(self, t: list[float], offs: list[Offsets] | None) -> NavBlock:
         """:meth:`propagate` after the dead-reckoning switch, epoch by epoch: the same arithmetic on floats."""
         t0, lat0, lon0, h0 = self.anchor  # type: ignore[misc]
         rm, rn = (float(r) for r in earth.radii(lat0))
@@ -351,7 +380,7 @@ class PositionTracker:
         vel = (v0, v1, v2) if self.vel_known else (math.nan,) * 3
         sig0 = self.sigma_fix if math.isfinite(self.sigma_fix) else 0.0
         rows = []
-        for ti in t:
+        for i, ti in enumerate(t):
             dt, age = ti - t0, ti - self.t_fix
             if age <= self.gnss_timeout_s:
                 q, sigma = self.quality_fix, self.sigma_fix
@@ -360,8 +389,14 @@ class PositionTracker:
             else:
                 rows.append((math.nan,) * 7 + (QUALITY_NONE,))
                 continue
-            rows.append((lat0 + v0 * dt / (rm + h0), lon0 + v1 * dt / ((rn + h0) * math.cos(lat0)), h0 - v2 * dt,
-                         *vel, sigma, q))
+            if offs is None:
+                rows.append((lat0 + v0 * dt / (rm + h0), lon0 + v1 * dt / ((rn + h0) * math.cos(lat0)),
+                             h0 - v2 * dt, *vel, sigma, q))
+                continue
+            dvn, dve, dvd, dpn, dpe, dpd = offs[i]
+            rows.append((lat0 + v0 * dt / (rm + h0) + dpn / (rm + h0),
+                         lon0 + v1 * dt / ((rn + h0) * math.cos(lat0)) + dpe / ((rn + h0) * math.cos(lat0)),
+                         h0 - v2 * dt - dpd, vel[0] + dvn, vel[1] + dve, vel[2] + dvd, sigma, q))
         a = np.array(rows, dtype=float).reshape(-1, 8)
         return NavBlock(a[:, 0], a[:, 1], a[:, 2], a[:, 3:6], a[:, 7].astype(int), a[:, 6])
 
@@ -374,3 +409,39 @@ def _advance(anchor: tuple[float, float, float, float], vel_n: Array, t: Any) ->
     lat = lat0 + vel_n[0] * dt / (rm + h0)
     lon = lon0 + vel_n[1] * dt / ((rn + h0) * math.cos(lat0))
     return lat, lon, h0 - vel_n[2] * dt
+
+
+def _shifted(anchor: tuple[float, float, float, float], pos: tuple[Any, Any, Any],
+             offs: tuple[Any, ...]) -> tuple[Any, Any, Any]:
+    """``pos`` (from :func:`_advance` on ``anchor``) moved by the offsets' north, east, down metres."""
+    _, lat0, _, h0 = anchor
+    rm, rn = (float(r) for r in earth.radii(lat0))
+    lat, lon, h = pos
+    return (lat + offs[3] / (rm + h0), lon + offs[4] / ((rn + h0) * math.cos(lat0)), h - offs[5])
+
+
+def _offsets_from(ref: tuple[float, Sums] | None, last: tuple[float, Offsets] | None, t: list[float],
+                  inertial: InertialIncrements) -> tuple[list[Offsets], tuple[float, Offsets] | None]:
+    """Offsets at ``t`` from the sums at ``ref``'s epoch (zero without one), and the latest within the horizon.
+
+    Beyond ``INERTIAL_HORIZON_S``, or where the sums were restarted, the velocity offset
+    is held at the latest one within the horizon and the position offset goes on with it.
+    """
+    if ref is None:
+        return [_ZERO] * len(t), last
+    t_e, (vn0, ve0, vd0, pn0, pe0, pd0) = ref
+    rows: list[Offsets] = []
+    for ti in t:
+        s = inertial.at(ti) if ti - t_e <= INERTIAL_HORIZON_S else None
+        if s is not None:
+            d = ti - t_e
+            row = (s[0] - vn0, s[1] - ve0, s[2] - vd0, s[3] - pn0 - vn0 * d, s[4] - pe0 - ve0 * d, s[5] - pd0 - vd0 * d)
+            last = (ti, row)
+        elif last is not None:
+            t_h, (dvn, dve, dvd, dpn, dpe, dpd) = last
+            d = ti - t_h
+            row = (dvn, dve, dvd, dpn + dvn * d, dpe + dve * d, dpd + dvd * d)
+        else:
+            row = _ZERO
+        rows.append(row)
+    return rows, last

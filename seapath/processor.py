@@ -414,6 +414,7 @@ class Processor:
             self.gnss.on_imu(imu.t, mb)
         if imu.t.size:
             self._t_last = float(imu.t[-1])
+        self.nav.add_acceleration(imu.t, mb.f_n, mb.a_down)
         nb = self.nav.propagate(imu.t, self.mru.euler()[2] if self.mru.levelled else math.nan)
         if not self.nav.gnss_ok(float(imu.t[-1])) and nb.quality.size and nb.quality[-1] == QUALITY_DR:
             self.mru.set_velocity(tuple(self.nav.vel_n))

@@ -35,21 +35,25 @@ class LateLink:
         self.link.close()
 
 
-def _attitude(lag: int, seconds: float) -> tuple[np.ndarray, np.ndarray, object]:
+def _run(lag: int, seconds: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, object]:
+    """Epochs, attitude (N, 3) and velocity (N, 3) of the output, and the processor."""
     src, proc, dec, asm = transit_processor(seed=3, smoother="inline", defer_motion=False)
     if lag:
         proc.gnss.link = LateLink(proc.gnss.link, lag)
-    t, att = [], []
+    t, att, vel = [], [], []
     for b, events in blocks(src, dec, asm, seconds):
         sol = proc.push(b.imu, events)
         t.append(sol.t)
         att.append(np.column_stack((sol.roll, sol.pitch, sol.heading)))
-    return np.concatenate(t), np.concatenate(att), proc
+        vel.append(sol.vel_n)
+    return np.concatenate(t), np.concatenate(att), np.concatenate(vel), proc
 
 
 def test_answers_three_epochs_late_track_the_answers_on_time() -> None:
-    t, on_time, _ = _attitude(0, 90.0)
-    t2, late, proc = _attitude(3, 90.0)
+    """Attitude and velocity; the velocity, held constant from the estimate's epoch, was
+    0.4 m/s off in the seaway (it now carries on with the MRU's acceleration)."""
+    t, on_time, vel_on_time, _ = _run(0, 90.0)
+    t2, late, vel_late, proc = _run(3, 90.0)
     assert np.array_equal(t, t2)
     assert proc.gnss.counters["smoother_feedback"] > 300            # the late answers were applied
     aligned = t > t[0] + 45.0
@@ -57,5 +61,6 @@ def test_answers_three_epochs_late_track_the_answers_on_time() -> None:
     diff[:, 2] = (diff[:, 2] + 180.0) % 360.0 - 180.0
     assert np.all(np.isfinite(diff))
     assert np.max(np.abs(diff[:, :2])) < 0.015 and np.max(np.abs(diff[:, 2])) < 0.02
+    assert np.max(np.abs(vel_late[aligned] - vel_on_time[aligned])) < 0.03
     for _, R in proc.gnss.history.corrections:                      # rotations, to rounding
         assert np.max(np.abs(R @ R.T - np.eye(3))) < 1e-12
