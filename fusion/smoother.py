@@ -104,6 +104,7 @@ class SmootherEstimate:
     cov_pos_n: Array | None
     lagged: bool = False
     healthy: bool = True        # consistent with the latest GNSS fixes (see GnssSmoother.healthy)
+    warm: bool = True           # past the warm-up (unhealthy before it: no fault of the fixes)
     gnss_age_s: float = 0.0     # time since the last accepted fix: > 0 while coasting through an outage
 
 
@@ -554,6 +555,7 @@ class GnssSmoother:
         return SmootherEstimate(t=self.times[j], lat=lat, lon=lon, h=h, C_nb=C_n_n0 @ R, vel_n=C_n_n0 @ vel,
                                 accel_bias_b=np.array(bias.accelerometer()), gyro_bias_b=np.array(bias.gyroscope()),
                                 cov_att_n=cov_att, cov_pos_n=cov_pos, lagged=lagged, healthy=self.healthy,
+                                warm=self.counters["states"] >= self.cfg.warmup_states,
                                 gnss_age_s=max(0.0, self.times[j] - self.last_fix_t))
 
     @property

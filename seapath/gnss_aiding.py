@@ -407,7 +407,9 @@ class GnssAiding:
                 continue
             self.counters["smoother_estimates"] += 1
             if not e.healthy:
-                self.counters["smoother_unhealthy"] = self.counters.get("smoother_unhealthy", 0) + 1
+                # the count the GNSS inputs' health follows: disagreement with the fixes, not the warm-up
+                key = "smoother_unhealthy" if e.warm else "smoother_warming_up"
+                self.counters[key] = self.counters.get(key, 0) + 1
                 continue
             if e.cov_att_n is not None:
                 self._cov_att = e.cov_att_n

@@ -9,6 +9,7 @@ from seapath.config import ConfigError, HealthSection
 from seapath.health import (ABSENT, ALIGNING, DEGRADED, INVALID, NOMINAL, PipelineFeed, SensorHealth, SensorRule,
                             SolutionHealth, feed_records, for_inputs, imu_rule, rules)
 from seapath.fusion.types import GnssFix
+from simrun import blocks, transit_processor
 
 
 class Clock:
@@ -109,3 +110,14 @@ def test_sensor_time_feed_by_record_type() -> None:
 def test_inconsistent_limits_name_the_section() -> None:
     with pytest.raises(ConfigError, match=r"\[health\]"):
         rules(HealthSection(gnss_degraded_after_s=20.0, gnss_invalid_after_s=10.0))
+
+
+def test_the_smoothers_warm_up_is_no_complaint_about_the_fixes() -> None:
+    """Its first estimates are unhealthy because it has just started (its warm-up), not because
+    it rejects the fixes: they once made the GNSS inputs DEGRADED for 2 s at every start."""
+    src, proc, dec, asm = transit_processor(seed=1, smoother="inline", defer_motion=False)
+    for b, events in blocks(src, dec, asm, 40.0):
+        proc.push(b.imu, events)
+    c = proc.gnss.counters
+    assert c.get("smoother_warming_up", 0) > 0 and c["smoother_feedback"] > 0
+    assert c.get("smoother_unhealthy", 0) == 0
