@@ -135,18 +135,36 @@ class ProcessSmoother:
     """The smoother in its own process; never blocks the caller (see module doc)."""
 
     def __init__(self, cfg: SmootherConfig, max_queue: int = 2000) -> None:
-        ctx = mp.get_context("spawn")
-        self.inq = ctx.Queue(maxsize=max_queue)
-        self.outq = ctx.Queue()
-        self.proc = ctx.Process(target=_worker, args=(cfg, self.inq, self.outq), name="seapath-smoother",
-                                daemon=True)
-        self.proc.start()
+        self.cfg, self.max_queue = cfg, max_queue
         self.dropped = 0
         self.late = 0
+        self.restarts = 0
         self._stats: dict[str, float] = {}
         self._done: dict[int, list[SmootherEstimate]] = {}
         self._late_seqs: set[int] = set()
         self.interrupt: Any = None       # a threading.Event (new sensor data): set, it ends a wait early
+        self._start()
+
+    def _start(self) -> None:
+        ctx = mp.get_context("spawn")
+        self.inq = ctx.Queue(maxsize=self.max_queue)
+        self.outq = ctx.Queue()
+        self.proc = ctx.Process(target=_worker, args=(self.cfg, self.inq, self.outq), name="seapath-smoother",
+                                daemon=True)
+        self.proc.start()
+
+    @property
+    def alive(self) -> bool:
+        return self.proc.is_alive()
+
+    def restart(self) -> None:
+        """A new worker (a fresh smoother) in place of one that died; what was in flight is lost."""
+        self.close()
+        self._done.clear()
+        self._late_seqs.clear()
+        self._stats = {}
+        self.restarts += 1
+        self._start()
 
     def send(self, kind: str, *payload: Any) -> None:
         try:
@@ -183,7 +201,7 @@ class ProcessSmoother:
             while not self.outq.empty():
                 self._drain(0.0)
             if seq in self._done or _time.monotonic() >= deadline or (
-                    self.interrupt is not None and self.interrupt.is_set()):
+                    self.interrupt is not None and self.interrupt.is_set()) or not self.proc.is_alive():
                 break
             self._drain(min(slice_s, max(0.0, deadline - _time.monotonic())))
         out: list[SmootherEstimate] = []
@@ -204,7 +222,7 @@ class ProcessSmoother:
 
     def stats(self) -> dict[str, float]:
         return {**self._stats, "dropped_inputs": float(self.dropped), "late_results": float(self.late),
-                "alive": float(self.proc.is_alive())}
+                "alive": float(self.proc.is_alive()), "restarts": float(self.restarts)}
 
     def close(self) -> None:
         try:
@@ -284,6 +302,7 @@ class GnssAiding:
         self.max_coast_feedback_s = 2.0
         self._cov_att = np.eye(3) * (0.05 * DEG) ** 2
         self.counters = {"smoother_estimates": 0, "smoother_feedback": 0}
+        self._t_checked = -math.inf                     # sensor time the worker was last seen alive
 
     @staticmethod
     def config(cfg: Any) -> SmootherConfig:
@@ -374,6 +393,8 @@ class GnssAiding:
         """Send the batch that is complete; apply what the smoother made of the batches sent
         (waits at most ``wait_s`` for each), and with ``late`` any answer that missed its wait
         and has come since."""
+        if self._t_posted - self._t_checked >= self.CHECK_S:
+            self._supervise()
         if self._ready:
             self._send()
         while self._due:
@@ -383,6 +404,26 @@ class GnssAiding:
             # an answer that missed its wait: applied as soon as it is there (the next step,
             # live), not with the next batch a GNSS epoch later
             self.apply(self.link.results(-1, 0.0), self.mru.t_prev)
+
+    CHECK_S = 1.0       # how often (sensor time) settle() looks whether the smoother process is alive
+
+    def _supervise(self) -> None:
+        """A smoother process that died (a crash in gtsam, killed) is started anew.
+
+        Meanwhile the MRU core erects itself on gravity and takes the heading device again
+        (its hold on the smoother's feedback ends), and the position tracker passes the
+        fixes through; the new smoother starts from the MRU's attitude, as at start-up.
+        """
+        self._t_checked = self._t_posted
+        if getattr(self.link, "alive", True):
+            return
+        code = getattr(getattr(self.link, "proc", None), "exitcode", None)
+        log.error("smoother process died (exit code %s); starting a new one", code)
+        self.link.restart()
+        self.counters["smoother_restarts"] = self.counters.get("smoother_restarts", 0) + 1
+        self._initialised, self._t_init = False, -math.inf
+        self._outbox, self._due, self._t_batch0 = [], [], None
+        self._epoch_waiting = self._ready = False
 
     def on_fix(self, fix: GnssFix) -> None:
         self._post_at(fix.t, "fix", fix)

@@ -1,10 +1,14 @@
-"""The daemon's link to the smoother process: bounded waits, interrupted waits, late answers.
+"""The daemon's link to the smoother process: bounded waits, interrupted waits, late answers,
+a worker that dies.
 
 A real worker process (``ProcessSmoother``) answers empty batches; lateness is
 forced by asking for a batch's answer before sending the batch.
 """
 from __future__ import annotations
 
+import math
+import os
+import signal
 import threading
 import time
 from types import SimpleNamespace
@@ -13,6 +17,7 @@ import pytest
 
 from seapath.fusion.smoother import SmootherConfig
 from seapath.gnss_aiding import GnssAiding, ProcessSmoother
+from simrun import blocks, transit_processor
 
 
 @pytest.fixture(scope="module")
@@ -46,6 +51,7 @@ def test_interrupt_ends_the_wait_and_the_answer_comes_later(link: ProcessSmoothe
 def test_late_answer_applied_at_the_next_settle_without_a_new_batch(link: ProcessSmoother) -> None:
     aiding = GnssAiding.__new__(GnssAiding)          # only the settle schedule is exercised
     aiding.link, aiding.wait_s, aiding._due, aiding._ready = link, 0.0, [], False
+    aiding._t_posted = aiding._t_checked = 12.0
     aiding.mru = SimpleNamespace(t_prev=12.5)
     applied: list[tuple[list, float]] = []
     aiding.apply = lambda est, t_now: applied.append((est, t_now))   # type: ignore[method-assign]
@@ -59,3 +65,30 @@ def test_late_answer_applied_at_the_next_settle_without_a_new_batch(link: Proces
         aiding.settle()                              # no batch is due: the late answer still comes
     assert not link.late_pending
     assert applied[-1][1] == 12.5                    # applied at the core's present time
+
+
+def test_a_killed_smoother_process_is_started_anew_and_aids_again() -> None:
+    src, proc, dec, asm = transit_processor(seed=2, smoother="process", defer_motion=False)
+    proc.gnss.wait_s = 5.0                                 # answers on time: the test is about the restart
+    feed = blocks(src, dec, asm, 70.0)
+    t0 = None
+    try:
+        for b, events in feed:
+            proc.push(b.imu, events)
+            t0 = b.imu.t[0] if t0 is None else t0
+            if b.imu.t[-1] - t0 >= 35.0:
+                break
+        first = proc.gnss.link.proc
+        aided = proc.gnss.counters["smoother_feedback"]
+        assert aided > 50 and first.is_alive()
+        os.kill(first.pid, signal.SIGKILL)
+        first.join(5.0)
+        last = None
+        for b, events in feed:
+            last = proc.push(b.imu, events)
+        assert proc.gnss.counters.get("smoother_restarts") == 1 and proc.gnss.link.restarts == 1
+        assert proc.gnss.link.proc is not first and proc.gnss.link.proc.is_alive()
+        assert proc.gnss.counters["smoother_feedback"] > aided + 50        # the new one aids again
+        assert last is not None and all(math.isfinite(x) for x in (last.roll[-1], last.lat[-1]))
+    finally:
+        proc.close()
