@@ -218,6 +218,22 @@ def time_constant(period_s: float, damping: float) -> float:
     return 1.0 / (sigma * omega_c)
 
 
+def _heun(x: float, v: float, b1: float, b2: float, b3: float, b4: float, k1: float, k2: float, k3: float,
+          g2: float, g3: float, g4: float, a0: float, a: float, h: float) -> tuple[float, ...]:
+    """One Heun step of the filter state over ``h`` with the input going from ``a0`` to ``a``:
+    ``k1 = f(z, a0)``, predictor ``z~ = z + h k1``, ``k2 = f(z~, a)``, ``z += h (k1 + k2) / 2``."""
+    fv = a0 - b1
+    f1 = k1 * (b2 - b1)
+    f2 = k2 * (b3 - b1) + g2 * x
+    f3 = k3 * (b4 - b1) + g3 * x
+    f4 = g4 * x
+    xp, vp, b1p, b2p, b3p, b4p = x + h * v, v + h * fv, b1 + h * f1, b2 + h * f2, b3 + h * f3, b4 + h * f4
+    hh = 0.5 * h
+    return (x + hh * (v + vp), v + hh * (fv + a - b1p), b1 + hh * (f1 + k1 * (b2p - b1p)),
+            b2 + hh * (f2 + k2 * (b3p - b1p) + g2 * xp), b3 + hh * (f3 + k3 * (b4p - b1p) + g3 * xp),
+            b4 + hh * (f4 + g4 * xp))
+
+
 class RealtimeHeave:
     """Causal heave and heave rate [m, m/s, + down] from ``a_d`` [m/s^2, + down].
 
@@ -391,22 +407,7 @@ class RealtimeHeave:
             self._restart()
             self._out = (0.0, 0.0)
             return self._out
-        x, v, b1, b2, b3, b4 = self._z
-        k1, k2, k3, g2, g3, g4 = self._k
-        # Heun: k1 = f(z, a0), predictor z~ = z + h k1, k2 = f(z~, a), z += h (k1 + k2) / 2
-        fv = a0 - b1
-        f1 = k1 * (b2 - b1)
-        f2 = k2 * (b3 - b1) + g2 * x
-        f3 = k3 * (b4 - b1) + g3 * x
-        f4 = g4 * x
-        xp, vp, b1p, b2p, b3p, b4p = x + h * v, v + h * fv, b1 + h * f1, b2 + h * f2, b3 + h * f3, b4 + h * f4
-        hh = 0.5 * h
-        x += hh * (v + vp)
-        v += hh * (fv + a - b1p)
-        b1 += hh * (f1 + k1 * (b2p - b1p))
-        b2 += hh * (f2 + k2 * (b3p - b1p) + g2 * xp)
-        b3 += hh * (f3 + k3 * (b4p - b1p) + g3 * xp)
-        b4 += hh * (f4 + g4 * xp)
+        x, v, b1, b2, b3, b4 = _heun(*self._z, *self._k, a0, a, h)
         self._z = [x, v, b1, b2, b3, b4]
         self._run_s += h
         if self.auto:
@@ -417,6 +418,62 @@ class RealtimeHeave:
         if abs(a) > self.accel_limit_mps2 or abs(x) > HEAVE_LIMIT_M:
             self._disturbed(abs(x) > HEAVE_LIMIT_M)
         return self._out
+
+    def update_run(self, a_down_mps2: list[float], dt_s: list[float], restart: list[bool],
+                   read_settled: list[bool]) -> tuple[list[float], list[float], list[bool]]:
+        """:meth:`update` over a run of samples (floats), with the state in locals: ``(heave, rate, settled)`` lists.
+
+        After sample ``i``, ``restart[i]`` calls :meth:`restart` and ``read_settled[i]``
+        reads :attr:`settled` (which latches it; False is reported where it is not read),
+        in that order, as a caller of :meth:`update` doing the same would. The
+        arithmetic is :meth:`update`'s, operation for operation; any sample but a
+        plain one (skipped, first, after a gap, with a tick due or beyond the
+        limits) goes through :meth:`update` itself. For the replay's blocks, where
+        the call per sample was most of the cost of surge and sway (two filters, 200 Hz).
+        """
+        xs, vs, flags, out = [], [], [], self._out
+        x, v, b1, b2, b3, b4, k1, k2, k3, g2, g3, g4, a0, pending, run_s, tick, latched, st = self._run_state()
+        gap, limit, auto, inf = self.max_gap_s, self.accel_limit_mps2, self.auto, math.inf
+        for a, dt, again, read in zip(a_down_mps2, dt_s, restart, read_settled):
+            h = dt + pending
+            plain = 0.0 < dt < inf and a - a == 0.0 and a0 is not None and h <= gap and run_s + h < tick \
+                and abs(a) <= limit
+            if plain:                                     # update()'s Heun step
+                x, v, b1, b2, b3, b4 = _heun(x, v, b1, b2, b3, b4, k1, k2, k3, g2, g3, g4, a0, a, h)
+                run_s += h
+                pending, a0, out = 0.0, a, (x, v)
+                if auto:
+                    self._moments(x, v, h)
+            if not plain or abs(x) > HEAVE_LIMIT_M or (again and run_s > _TICK_S):
+                self._put_run_state([x, v, b1, b2, b3, b4], a0, pending, run_s, latched, out)
+                if not plain:
+                    out = self.update(a, dt)
+                elif abs(x) > HEAVE_LIMIT_M:
+                    self._disturbed(True)
+                    out = self._out
+                if again:
+                    self.restart()
+                x, v, b1, b2, b3, b4, k1, k2, k3, g2, g3, g4, a0, pending, run_s, tick, latched, st = \
+                    self._run_state()
+            if read and not latched and run_s >= st:
+                latched = True
+            xs.append(out[0])
+            vs.append(out[1])
+            flags.append(read and latched and pending <= gap)
+        self._put_run_state([x, v, b1, b2, b3, b4], a0, pending, run_s, latched, out)
+        return xs, vs, flags
+
+    def _run_state(self) -> tuple:
+        """What :meth:`update_run` keeps in locals: ``z``, the gains, ``a_prev``, the carried interval, the
+        run time, the next tick, the settled latch and the settling time."""
+        return (*self._z, *self._k, self._a_prev, self._pending_s, self._run_s, self._next_tick, self._settled,
+                self.settling_time_s)
+
+    def _put_run_state(self, z: list[float], a_prev: float | None, pending_s: float, run_s: float, settled: bool,
+                       out: tuple[float, float]) -> None:
+        """Back from :meth:`update_run`'s locals (before a call that reads or changes the state, and at its end)."""
+        self._z, self._a_prev, self._pending_s, self._run_s, self._settled, self._out = \
+            z, a_prev, pending_s, run_s, settled, out
 
     def _moments(self, x: float, v: float, h: float) -> None:
         """Auto mode: windowed moments of the heave above ``AUTO_HP_FRACTION T_c`` (module docstring)."""

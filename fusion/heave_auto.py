@@ -178,10 +178,11 @@ class AutoHeave:
         self._g_err = np.array([error_spectrum(self.freq, p, self.damping) for p in self.periods])
         self._fade_bins = int(round(AUTO_FADE_S / self.bin_s))
         self.period_s = self.predicted_error_m = math.nan
-        self._schedule: list[tuple[int, tuple[Array, Array] | None]] = [(-(2**62), None)]   # (first bin, taps)
+        self._schedule: list[tuple[int, tuple[Array, Array] | None]] = [(-(2**62), None)]   # (first bin, reversed taps)
         self._bins, self._k0 = np.zeros(0), 0                  # bin means from bin index _k0
         self._out = np.zeros((0, 3))                            # per bin end: x, v, weight of the adaptive value
         self._k_out0 = 0
+        self._k_weighted = -(2**62)                             # no row after this bin has a weight (> 0)
         self._reset_spectrum(0)
 
     def _reset_spectrum(self, ignore_until_k: int) -> None:
@@ -214,14 +215,13 @@ class AutoHeave:
         The value of bin ``k`` is known once bin ``k + produced_lag`` is complete;
         a design made from it applies from the bin after that.
         """
-        if values.size == 0:                                        # nothing new (most IMU epochs)
+        n_in = values.size
+        if n_in == 0:                                               # nothing new (most IMU epochs)
             return
-        k = np.arange(k_first, k_first + values.size)
-        values = values[k > self._ignore_until_k]
-        k = k[k > self._ignore_until_k]
-        x = np.concatenate([self._pending, values])
+        skip = min(n_in, max(0, self._ignore_until_k + 1 - k_first))   # bins up to _ignore_until_k
+        x = np.concatenate([self._pending, values[skip:]])
         n = x.size // AUTO_DECIMATION * AUTO_DECIMATION
-        k_last = (k[-1] if k.size else k_first) - (x.size - n)      # bin of the last value used now
+        k_last = (k_first + n_in - 1 if skip < n_in else k_first) - (x.size - n)   # bin of the last value used now
         self._pending = x[n:]
         if n == 0:                                                  # no complete spectrum sample yet
             return
@@ -250,8 +250,8 @@ class AutoHeave:
         best = float(self.periods[int(np.argmin(err2))])
         self.period_s = best if not math.isfinite(self.period_s) else 0.5 * (self.period_s + best)
         self.predicted_error_m = float(math.sqrt(np.min(err2)))
-        taps = wiener_taps(self.freq, psd, self.accel_psd, self.bin_s, self.tilt_sigma_rad)
-        self._schedule = self._schedule[-2:] + [(from_k, taps)]
+        h_x, h_v = wiener_taps(self.freq, psd, self.accel_psd, self.bin_s, self.tilt_sigma_rad)
+        self._schedule = self._schedule[-2:] + [(from_k, (h_x[::-1].copy(), h_v[::-1].copy()))]   # for _fir
         self.designs += 1
 
     # -- runtime ---------------------------------------------------------------------------
@@ -268,45 +268,57 @@ class AutoHeave:
                                    fallback_v.tolist()) if t.size <= SMALL_BLOCK else None
         if small is not None:
             return small
+        if t.size == 0:
+            return fallback_x.copy(), fallback_v.copy(), np.zeros(0, dtype=bool)
         k = np.floor(t / self.bin_s).astype(int) - 1              # last complete bin of each epoch
+        k_min = int(k.min())
+        self._trim(k_min)
+        if k_min > self._k_weighted and np.isfinite(t).all():      # no weight for any epoch: the fallback
+            return np.array(fallback_x, dtype=float), np.array(fallback_v, dtype=float), np.zeros(t.size, dtype=bool)
         tau = t - (k + 1) * self.bin_s
         i = k - self._k_out0
-        have = (i >= 0) & (i < self._out.shape[0])
-        row = np.full((t.size, 3), math.nan)
-        row[have] = self._out[i[have]]
+        if k_min >= self._k_out0 and int(i.max()) < self._out.shape[0]:
+            row = self._out[i]
+        else:
+            have = (i >= 0) & (i < self._out.shape[0])
+            row = np.full((t.size, 3), math.nan)
+            row[have] = self._out[i[have]]
+        x0, v0, w = row[:, 0], row[:, 1], row[:, 2]
         a = np.where(np.isfinite(a_down), a_down, 0.0)
-        x, v, w = row[:, 0] + row[:, 1] * tau + 0.5 * a * tau * tau, row[:, 1] + a * tau, row[:, 2]
+        x, v = x0 + v0 * tau + 0.5 * a * tau * tau, v0 + a * tau
         ok = np.isfinite(x) & (w > 0.0)
         w = np.where(ok, w, 0.0)
-        out_x = np.where(ok, w * x + (1.0 - w) * np.where(np.isfinite(fallback_x), fallback_x, 0.0), fallback_x)
-        out_v = np.where(ok, w * v + (1.0 - w) * np.where(np.isfinite(fallback_v), fallback_v, 0.0), fallback_v)
-        if k.size:
-            self._trim(int(k.min()))
+        w_fb = 1.0 - w
+        out_x = np.where(ok, w * x + w_fb * np.where(np.isfinite(fallback_x), fallback_x, 0.0), fallback_x)
+        out_v = np.where(ok, w * v + w_fb * np.where(np.isfinite(fallback_v), fallback_v, 0.0), fallback_v)
         return out_x, out_v, ok
 
     def _update_small(self, t: list[float], a_down: list[float], fallback_x: list[float],
                       fallback_v: list[float]) -> tuple[Array, Array, Array] | None:
         """:meth:`update` epoch by epoch after the bins are added: the same arithmetic without array overhead
         (None, nothing done, for a non-finite epoch)."""
-        rows, n_out = self._out, self._out.shape[0]
-        out = []
         if not all(map(math.isfinite, t)):
             return None
+        b, k0, rows, n_out, isfinite = self.bin_s, self._k_out0, self._out, self._out.shape[0], math.isfinite
+        if t and math.floor(min(t) / b) - 1 > self._k_weighted:     # no weight for any epoch: the fallback
+            self._trim(math.floor(min(t) / b) - 1)
+            return np.array(fallback_x, dtype=float), np.array(fallback_v, dtype=float), np.zeros(len(t), dtype=bool)
+        out = []
         for ti, ai, fx, fv in zip(t, a_down, fallback_x, fallback_v):
-            k = math.floor(ti / self.bin_s) - 1
-            tau = ti - (k + 1) * self.bin_s
-            i = k - self._k_out0
+            k = math.floor(ti / b) - 1
+            tau = ti - (k + 1) * b
+            i = k - k0
             x0, v0, w = rows[i].tolist() if 0 <= i < n_out else (math.nan, math.nan, math.nan)
-            a = ai if math.isfinite(ai) else 0.0
+            a = ai if isfinite(ai) else 0.0
             x, v = x0 + v0 * tau + 0.5 * a * tau * tau, v0 + a * tau
-            if math.isfinite(x) and w > 0.0:
-                fx, fv = (w * x + (1.0 - w) * (fx if math.isfinite(fx) else 0.0),
-                          w * v + (1.0 - w) * (fv if math.isfinite(fv) else 0.0))
+            if isfinite(x) and w > 0.0:
+                fx, fv = (w * x + (1.0 - w) * (fx if isfinite(fx) else 0.0),
+                          w * v + (1.0 - w) * (fv if isfinite(fv) else 0.0))
                 out.append((fx, fv, True))
             else:
                 out.append((fx, fv, False))
         if t:
-            self._trim(math.floor(min(t) / self.bin_s) - 1)
+            self._trim(math.floor(min(t) / b) - 1)
         xs, vs, ok = zip(*out) if out else ((), (), ())
         return np.array(xs, dtype=float), np.array(vs, dtype=float), np.array(ok, dtype=bool)
 
@@ -319,7 +331,9 @@ class AutoHeave:
         n_old = self._bins.size
         self._bins = np.concatenate([self._bins, bins])
         gap = k0 - (self._k_out0 + self._out.shape[0])
-        self._out = np.concatenate([self._out, np.full((max(0, gap), 3), math.nan), self._outputs(n_old)])
+        parts = [self._out, np.full((gap, 3), math.nan), self._outputs(n_old)] if gap > 0 else \
+            [self._out, self._outputs(n_old)]
+        self._out = np.concatenate(parts)
         keep = 2 * int(round(AUTO_FIR_S / self.bin_s)) + 16
         if self._bins.size > 2 * keep:
             cut = self._bins.size - keep
@@ -327,30 +341,39 @@ class AutoHeave:
 
     def _outputs(self, n_old: int) -> Array:
         """(x, v, weight) at the ends of the bins added since ``n_old``, each with its scheduled taps."""
-        ks = np.arange(self._k0 + n_old, self._k0 + self._bins.size)
-        out = np.full((ks.size, 3), math.nan)
+        k_first, k_end = self._k0 + n_old, self._k0 + self._bins.size      # the new bins: k_first ... k_end - 1
+        out = np.full((k_end - k_first, 3), math.nan)
         for j, (k_from, taps) in enumerate(self._schedule):
-            k_to = self._schedule[j + 1][0] if j + 1 < len(self._schedule) else ks[-1] + 1 if ks.size else 0
-            sel = (ks >= k_from) & (ks < k_to)
-            if not sel.any() or taps is None:
+            k_to = self._schedule[j + 1][0] if j + 1 < len(self._schedule) else k_end
+            lo, hi = max(k_from, k_first), min(k_to, k_end)
+            if lo >= hi or taps is None:
                 continue
+            sel = slice(lo - k_first, hi - k_first)                         # the new bins in [k_from, k_to)
             xv = self._fir(taps, n_old, sel)
-            ramp = np.clip((ks[sel] - k_from + 1) / self._fade_bins, 0.0, 1.0)
+            ramp = np.clip((np.arange(lo, hi) - k_from + 1) / self._fade_bins, 0.0, 1.0)
             prev = self._schedule[j - 1][1] if j > 0 else None
             if prev is not None:                                # fade between two designs, per bin
                 xv = ramp[:, None] * xv + (1.0 - ramp[:, None]) * self._fir(prev, n_old, sel)
                 ramp = np.ones_like(ramp)
             out[sel, :2], out[sel, 2] = xv, ramp                # after none: fade from the fallback, per epoch
+            self._k_weighted = max(self._k_weighted, hi - 1)
         return out
 
-    def _fir(self, taps: tuple[Array, Array], n_old: int, sel: Array) -> Array:
-        """FIR outputs (x, v) of ``taps`` for the new bins ``sel`` (NaN where the window is not full)."""
+    def _fir(self, taps: tuple[Array, Array], n_old: int, sel: slice) -> Array:
+        """FIR outputs (x, v) of ``taps`` for the new bins ``sel`` (NaN where the window is not full).
+
+        The schedule keeps the taps reversed: ``np.correlate`` with them is ``np.convolve`` with the taps, the
+        same arithmetic, without reversing 3000 taps twice per bin.
+        """
         m = taps[0].size
-        seg = np.concatenate([np.full(max(0, m - 1 - n_old), math.nan), self._bins[max(0, n_old - m + 1):]])
+        if n_old >= m - 1:
+            seg = self._bins[n_old - m + 1:]
+        else:
+            seg = np.concatenate([np.full(m - 1 - n_old, math.nan), self._bins])
         n_new = self._bins.size - n_old
-        x = np.convolve(seg, taps[0], mode="valid")[-n_new:]
-        v = np.convolve(seg, taps[1], mode="valid")[-n_new:]
-        return np.column_stack([x, v])[sel]
+        x = np.correlate(seg, taps[0], mode="valid")[-n_new:]
+        v = np.correlate(seg, taps[1], mode="valid")[-n_new:]
+        return np.column_stack([x[sel], v[sel]])
 
     def _trim(self, k_min: int) -> None:
         cut = k_min - 4 - self._k_out0

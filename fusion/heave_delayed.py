@@ -131,46 +131,37 @@ def frequency_response(wave_period_s: float, delay_s: float = 150.0, bin_s: floa
     return -omega * omega * fir_response(h_x, wave_period_s, bin_s)
 
 
-def _cubic(f, p0, p1, p2, p3):  # type: ignore[no-untyped-def]
-    """4-point Lagrange cubic through ``p0..p3`` at ``-1, 0, 1, 2``, at fraction ``f``: floats or arrays alike."""
-    return (-f * (f - 1.0) * (f - 2.0) / 6.0 * p0 + (f + 1.0) * (f - 1.0) * (f - 2.0) / 2.0 * p1
-            - (f + 1.0) * f * (f - 2.0) / 2.0 * p2 + (f + 1.0) * f * (f - 1.0) / 6.0 * p3)
+def _weights(f):  # type: ignore[no-untyped-def]
+    """Weights of the 4-point Lagrange cubic through the points at ``-1, 0, 1, 2``, at fraction ``f``.
+
+    ``-f (f - 1) (f - 2) / 6``, ``(f + 1) (f - 1) (f - 2) / 2``, ``(f + 1) f (f - 2) / 2`` (subtracted) and
+    ``(f + 1) f (f - 1) / 6``, each product from the left, the common factors once; floats or arrays alike,
+    once for the heave and its rate.
+    """
+    f_p, f_m, f_m2 = f + 1.0, f - 1.0, f - 2.0
+    f_pf = f_p * f
+    return -f * f_m * f_m2 / 6.0, f_p * f_m * f_m2 / 2.0, f_pf * f_m2 / 2.0, f_pf * f_m / 6.0
 
 
-def _lagrange4(series: Array, u: Array) -> Array:
-    """Cubic Lagrange interpolation of a uniform series at fractional indices ``u`` (nan outside)."""
-    out = np.full(u.shape, math.nan)
+def _lagrange4_pair(x: Array, v: Array, u: Array) -> tuple[Array, Array]:
+    """Cubic Lagrange interpolation of two uniform series of one length at fractional indices ``u`` (NaN outside)."""
     i = np.floor(u).astype(int)
-    ok = (i >= 1) & (i + 2 < series.size) & np.isfinite(u)
-    if not ok.any():
-        return out
-    i, f = i[ok], u[ok] - i[ok]
-    out[ok] = _cubic(f, series[i - 1], series[i], series[i + 1], series[i + 2])
-    return out
+    ok = (i >= 1) & (i + 2 < x.size) & np.isfinite(u)
+    if ok.all():
+        return _cubic_pair(u - i, i, x, v)
+    out_x, out_v = np.full(u.shape, math.nan), np.full(u.shape, math.nan)
+    if ok.any():
+        i = i[ok]
+        out_x[ok], out_v[ok] = _cubic_pair(u[ok] - i, i, x, v)
+    return out_x, out_v
 
 
-def _lagrange4_at(series: Array, u: float) -> float:
-    """:func:`_lagrange4` at one fractional index (the per-sample path: no array overhead)."""
-    if not math.isfinite(u):
-        return math.nan
-    i = math.floor(u)
-    if i < 1 or i + 2 >= series.size:
-        return math.nan
-    p0, p1, p2, p3 = series[i - 1:i + 3].tolist()
-    return _cubic(u - i, p0, p1, p2, p3)
-
-
-def _interp_increasing(x: float, xp: list[float], fp: list[float]) -> float:
-    """``np.interp(x, xp, fp)`` for strictly increasing ``xp``, the same arithmetic (per-sample path)."""
-    if x < xp[0]:
-        return fp[0]
-    last = len(xp) - 1
-    if x >= xp[last]:
-        return fp[last]
-    j = 0
-    while xp[j + 1] <= x:
-        j += 1
-    return interp_between(x, xp[j], xp[j + 1], fp[j], fp[j + 1])
+def _cubic_pair(f: Array, i: Array, x: Array, v: Array) -> tuple[Array, Array]:
+    """The cubic (:func:`_weights`) of ``x`` and of ``v`` through the samples ``i - 1 .. i + 2``, at fractions ``f``."""
+    w0, w1, w2, w3 = _weights(f)
+    i0, i2, i3 = i - 1, i + 1, i + 2
+    return (w0 * x[i0] + w1 * x[i] - w2 * x[i2] + w3 * x[i3],
+            w0 * v[i0] + w1 * v[i] - w2 * v[i2] + w3 * v[i3])
 
 
 def interp_between(x: float, x0: float, x1: float, f0: float, f1: float) -> float:
@@ -187,6 +178,8 @@ def interp_between(x: float, x0: float, x1: float, f0: float, f1: float) -> floa
 
 
 SMALL_BLOCK = 32                 # blocks up to this many epochs take the per-sample (pure Python) paths
+BINNING_BLOCKS = 4               # the binning's per-sample path up to this many SMALL_BLOCK (measured: half
+                                 # the time of the array path at 40 epochs, even at about 200)
 
 
 class DelayedHeave:
@@ -207,6 +200,8 @@ class DelayedHeave:
         self.delay_s, self.bin_s, self.max_gap_s = float(delay_s), float(bin_s), float(max_gap_s)
         self.h_x, self.h_v = design_fir(self.delay_s, self.bin_s)
         self.m = (self.h_x.size - 1) // 2
+        # np.convolve(a, h) is np.correlate(a, h reversed), the same arithmetic: reversed once here, not per bin
+        self._h_x_rev, self._h_v_rev = self.h_x[::-1].copy(), self.h_v[::-1].copy()
         self.reset()
 
     @property
@@ -251,12 +246,27 @@ class DelayedHeave:
         """Delayed heave and rate at epochs already computed (NaN elsewhere)."""
         t_epoch = np.asarray(t_epoch, dtype=float)
         if t_epoch.size <= SMALL_BLOCK and t_epoch.ndim == 1:
-            u = [(te / self.bin_s - 0.5) - self._k_out0 for te in t_epoch.tolist()]
-            out = np.array([(_lagrange4_at(self._x, ui), _lagrange4_at(self._v, ui)) for ui in u],
-                           dtype=float).reshape(-1, 2)
-            return out[:, 0], out[:, 1]
-        u = (t_epoch / self.bin_s - 0.5) - self._k_out0
-        return _lagrange4(self._x, u), _lagrange4(self._v, u)
+            return self._at_small(t_epoch.tolist())
+        return _lagrange4_pair(self._x, self._v, (t_epoch / self.bin_s - 0.5) - self._k_out0)
+
+    def _at_small(self, t_epoch: list[float]) -> tuple[Array, Array]:
+        """:meth:`at` epoch by epoch, the arithmetic of :func:`_lagrange4_pair` on floats (no array overhead)."""
+        b, k0, xs, vs = self.bin_s, self._k_out0, self._x, self._v
+        last = xs.size - 3
+        out_x, out_v = [], []
+        for te in t_epoch:
+            u = (te / b - 0.5) - k0
+            i = math.floor(u) if u - u == 0.0 else 0          # 0 (outside) for nan or inf
+            if 1 <= i <= last:
+                w0, w1, w2, w3 = _weights(u - i)
+                x0, x1, x2, x3 = xs[i - 1:i + 3].tolist()
+                v0, v1, v2, v3 = vs[i - 1:i + 3].tolist()
+                out_x.append(w0 * x0 + w1 * x1 - w2 * x2 + w3 * x3)
+                out_v.append(w0 * v0 + w1 * v1 - w2 * v2 + w3 * v3)
+            else:
+                out_x.append(math.nan)
+                out_v.append(math.nan)
+        return np.array(out_x), np.array(out_v)
 
     # -- binning ------------------------------------------------------------------------
     def _push(self, t: Array, a: Array) -> None:
@@ -270,7 +280,7 @@ class DelayedHeave:
         if t[0] - self._t_last > 2.0 * self.delay_s:      # a long outage: start over
             self.reset()
             return self._push(t, a)
-        if t.size <= SMALL_BLOCK and self._push_small(t.tolist(), a.tolist()):
+        if t.size <= BINNING_BLOCKS * SMALL_BLOCK and self._push_small(t.tolist(), a.tolist()):
             return None
         t_prev = np.concatenate([[self._t_last], t[:-1]])
         dt = t - t_prev
@@ -296,26 +306,39 @@ class DelayedHeave:
 
     def _push_small(self, t: list[float], a: list[float]) -> bool:
         """:meth:`_push` sample by sample, the same arithmetic without array overhead; False (nothing done)
-        unless the epochs strictly increase (np.interp's knots)."""
-        knots, cum_v, cum_c = [self._t_last], [0.0], [0.0]
-        sv = sc = 0.0
-        for ti, ai in zip(t, a):
-            dt = ti - knots[-1]
-            if not dt > 0.0:
-                return False
-            if dt <= self.max_gap_s and math.isfinite(ai):
-                sv += ai * dt
-                sc += dt
-            knots.append(ti)
-            cum_v.append(sv)
-            cum_c.append(sc)
-        k_end = int(math.floor(t[-1] / self.bin_s))
+        unless the epochs strictly increase (np.interp's knots).
+
+        Each bin edge is interpolated between the two knots around it as they pass (the edges and the
+        knots both increase), which is where ``np.interp`` on all the knots would look.
+        """
+        b, gap, isfinite = self.bin_s, self.max_gap_s, math.isfinite
+        if not isfinite(t[-1]):
+            return False
+        k, k_end = self._k_open + 1, math.floor(t[-1] / b)
+        edge = k * b
+        t0, t_first, sv, sc = self._t_last, self._t_last, 0.0, 0.0
         v_e, c_e = -self._open_v, -self._open_c           # the open bin's start on the cumulative scale
         means = []
-        for k in range(self._k_open + 1, k_end + 1):      # each completed bin
-            v, c = _interp_increasing(k * self.bin_s, knots, cum_v), _interp_increasing(k * self.bin_s, knots, cum_c)
-            dv, dc, v_e, c_e = v - v_e, c - c_e, v, c
-            means.append(dv / dc if dc >= 0.5 * self.bin_s else math.nan)
+        for ti, ai in zip(t, a):
+            dt = ti - t0
+            if not dt > 0.0:
+                return False
+            v0, c0 = sv, sc
+            if dt <= gap and isfinite(ai):
+                sv += ai * dt
+                sc += dt
+            while edge < ti and k <= k_end:                # each bin completed inside (t0, ti]
+                if edge < t_first:                         # np.interp left of the first knot
+                    v, c = v0, c0
+                else:
+                    v, c = interp_between(edge, t0, ti, v0, sv), interp_between(edge, t0, ti, c0, sc)
+                means.append((v - v_e) / (c - c_e) if c - c_e >= 0.5 * b else math.nan)
+                v_e, c_e, k = v, c, k + 1
+                edge = k * b
+            t0 = ti
+        for _ in range(k, k_end + 1):                      # edges at or after the last knot: its values
+            means.append((sv - v_e) / (sc - c_e) if sc - c_e >= 0.5 * b else math.nan)
+            v_e, c_e = sv, sc
         if means:
             self._open_v, self._open_c = sv - v_e, sc - c_e
         else:
@@ -340,9 +363,9 @@ class DelayedHeave:
                 pad = np.full(-i0, math.nan)
                 self._acc, self._k_acc0, i0 = np.concatenate([pad, self._acc]), self._k_acc0 + i0, 0
             seg = self._acc[i0:i0 + (k_last - k_first) + 2 * m + 1]
-            self.new_outputs, self.new_outputs_k0 = np.convolve(seg, self.h_x, mode="valid"), k_first
+            self.new_outputs, self.new_outputs_k0 = np.correlate(seg, self._h_x_rev, mode="valid"), k_first
             self._x = np.concatenate([self._x, self.new_outputs])
-            self._v = np.concatenate([self._v, np.convolve(seg, self.h_v, mode="valid")])
+            self._v = np.concatenate([self._v, np.correlate(seg, self._h_v_rev, mode="valid")])
         keep_acc = 2 * m + 8
         if self._acc.size > 2 * keep_acc:
             cut = self._acc.size - keep_acc
@@ -376,27 +399,27 @@ class DivergenceMonitor:
         return math.sqrt(self._ms) if self._seen_s > 0.0 else math.nan
 
     def update(self, t: Array, rt: Array, delayed: Array) -> tuple[Array, Array]:
-        """Epochs ``t`` (N,), real-time and delayed heave (N,) at them -> (RMS difference, alarm) (N,)."""
-        n = len(t)
-        rms, alarm = np.full(n, math.nan), np.zeros(n, dtype=bool)
-        for i, (ti, d) in enumerate(zip(np.asarray(t).tolist(), (np.asarray(rt) - np.asarray(delayed)).tolist())):
-            self._step(ti, d)
-            rms[i], alarm[i] = self.rms_m, self.alarm
-        return rms, alarm
+        """Epochs ``t`` (N,), real-time and delayed heave (N,) at them -> (RMS difference, alarm) (N,).
 
-    def _step(self, t: float, diff: float) -> None:
-        dt = 0.0 if self._t_prev is None else t - self._t_prev
-        self._t_prev = t
-        if not (math.isfinite(diff) and 0.0 < dt <= 1.0):
-            return
-        self._seen_s += dt
-        w = dt / min(self.time_constant_s, self._seen_s)
-        self._ms += w * (diff * diff - self._ms)
-        if self._seen_s < DIVERGENCE_MIN_S:
-            return
-        rms = math.sqrt(self._ms)
-        if rms > self.limit_m:
-            self.alarm = True
-        elif rms < DIVERGENCE_CLEAR * self.limit_m:
-            self.alarm = False
+        One loop over the epochs with the state in locals (it runs for every IMU epoch).
+        """
+        t_prev, seen, ms, alarm, tc, limit = self._t_prev, self._seen_s, self._ms, self.alarm, \
+            self.time_constant_s, self.limit_m
+        rms_out, alarm_out, isfinite, sqrt = [], [], math.isfinite, math.sqrt
+        for ti, diff in zip(np.asarray(t).tolist(), (np.asarray(rt) - np.asarray(delayed)).tolist()):
+            dt = 0.0 if t_prev is None else ti - t_prev
+            t_prev = ti
+            if isfinite(diff) and 0.0 < dt <= 1.0:
+                seen += dt
+                ms += dt / min(tc, seen) * (diff * diff - ms)
+                if seen >= DIVERGENCE_MIN_S:
+                    rms = sqrt(ms)
+                    if rms > limit:
+                        alarm = True
+                    elif rms < DIVERGENCE_CLEAR * limit:
+                        alarm = False
+            rms_out.append(sqrt(ms) if seen > 0.0 else math.nan)
+            alarm_out.append(alarm)
+        self._t_prev, self._seen_s, self._ms, self.alarm = t_prev, seen, ms, alarm
+        return np.array(rms_out, dtype=float), np.array(alarm_out, dtype=bool)
 

@@ -49,6 +49,8 @@ from .heave_delayed import SMALL_BLOCK, DelayedHeave, DivergenceMonitor, interp_
 
 Array = NDArray[np.float64]
 Vec3 = tuple[float, float, float]
+# per sample: x_n, x_e, v_n, v_e, settled, manoeuvring (SurgeSway.update_ne_run)
+NeRun = tuple[list[float], list[float], list[float], list[float], list[bool], list[bool]]
 MAX_POINTS = 5                        # the CG and up to four monitoring points
 TURN_RATE_RAD_S = math.radians(0.3)   # |yaw rate| (5 s mean) above this: turning
 MANOEUVRE_ACCEL_MPS2 = 0.05           # |low-frequency horizontal acceleration| above this: manoeuvring
@@ -123,6 +125,23 @@ class SurgeSway:
         self._detect(a_north, a_east, yaw_rate, dt_s)
         return x_n, x_e, v_n, v_e
 
+    def update_ne_run(self, a_north: list[float], a_east: list[float], yaw_rate: list[float],
+                      dt_s: list[float]) -> NeRun:
+        """:meth:`update_ne` over a run of samples (floats, ``dt_s`` > 0), then :attr:`settled` and
+        :attr:`manoeuvring` after each: ``(x_n, x_e, v_n, v_e, settled, manoeuvring)`` lists, the same bits.
+
+        The manoeuvre detection depends on the inputs alone, so it runs first; each
+        filter then runs the whole run (:meth:`RealtimeHeave.update_run`), restarted
+        after each manoeuvring sample, its ``settled`` read where the property would
+        read it (east only where north is settled).
+        """
+        turning = self._detect_run(a_north, a_east, yaw_rate, dt_s)
+        x_n, v_n, settled_n = self._n.update_run(a_north, dt_s, turning, [True] * len(turning))
+        x_e, v_e, settled_e = self._e.update_run(a_east, dt_s, turning, settled_n)
+        if turning:
+            self.manoeuvring = turning[-1]
+        return x_n, x_e, v_n, v_e, [n and e and not m for n, e, m in zip(settled_n, settled_e, turning)], turning
+
     def _detect(self, a_north: float, a_east: float, yaw_rate: float, dt_s: float) -> None:
         if math.isfinite(yaw_rate) and dt_s < 1.0:
             self._yaw_lp += dt_s / TURN_LP_S * (yaw_rate - self._yaw_lp)
@@ -137,6 +156,24 @@ class SurgeSway:
         if self.manoeuvring:
             self._n.restart()
             self._e.restart()
+
+    def _detect_run(self, a_north: list[float], a_east: list[float], yaw_rate: list[float],
+                    dt_s: list[float]) -> list[bool]:
+        """:meth:`_detect` over the samples without its restarts: manoeuvring after each (the same arithmetic
+        with the low passes in locals; :meth:`_detect` stays the one-sample path, a call cheaper)."""
+        yaw_lp, (lp0, lp1, lp2, lp3), isfinite, out = self._yaw_lp, self._acc_lp, math.isfinite, []
+        for a_n, a_e, r, dt in zip(a_north, a_east, yaw_rate, dt_s):
+            if isfinite(r) and dt < 1.0:
+                yaw_lp += dt / TURN_LP_S * (r - yaw_lp)
+            if isfinite(a_n) and isfinite(a_e) and dt < 1.0:
+                k = dt / MANOEUVRE_LP_S
+                lp0 += k * (a_n - lp0)
+                lp1 += k * (a_e - lp1)
+                lp2 += k * (lp0 - lp2)
+                lp3 += k * (lp1 - lp3)
+            out.append(abs(yaw_lp) > TURN_RATE_RAD_S or math.hypot(lp2, lp3) > MANOEUVRE_ACCEL_MPS2)
+        self._yaw_lp, self._acc_lp = yaw_lp, [lp0, lp1, lp2, lp3]
+        return out
 
 
 def to_heading_frame(north: float, east: float, heading: float) -> tuple[float, float]:
@@ -206,29 +243,44 @@ class MotionBlock:
         return MotionBlock(names=blocks[0].names if blocks else (), **parts)
 
 
-def _rotate(c: tuple, u: tuple) -> tuple:
-    """``Rz(psi) Ry(theta) Rx(phi) u`` from ``c = (cos phi, sin phi, cos theta, sin theta, cos psi, sin psi)``.
+def _matrix(c: tuple) -> tuple:
+    """The rows of ``Rz(psi) Ry(theta) Rx(phi)`` from ``c = (cos phi, sin phi, cos theta, sin theta, cos psi,
+    sin psi)``.
 
-    Floats or broadcasting arrays alike; the entries are those of
-    :func:`~seapath.fusion.rotation.euler_to_dcm` and each row is summed as
-    ``(C_i0 u_0 + C_i2 u_2) + C_i1 u_1``, the order of ``np.einsum`` on three terms,
-    so that the scalar and the array path give the same bits.
+    Nine entries ``(C00, C01, C02, C10, ..., C22)``, those of
+    :func:`~seapath.fusion.rotation.euler_to_dcm`; floats or broadcasting arrays
+    alike, once per epoch for all the vectors it rotates.
     """
     cr, sr, cp, sp, ch, sh = c
-    u0, u1, u2 = u
-    return ((ch * cp * u0 + (ch * sp * cr + sh * sr) * u2) + (ch * sp * sr - sh * cr) * u1,
-            (sh * cp * u0 + (sh * sp * cr - ch * sr) * u2) + (sh * sp * sr + ch * cr) * u1,
-            (-sp * u0 + cp * cr * u2) + cp * sr * u1)
+    return (ch * cp, ch * sp * sr - sh * cr, ch * sp * cr + sh * sr,
+            sh * cp, sh * sp * sr + ch * cr, sh * sp * cr - ch * sr,
+            -sp, cp * sr, cp * cr)
 
 
 def _rigid(level: tuple, yaw: tuple, w: tuple, r: tuple) -> tuple:
-    """:func:`lever_terms` of one rate ``w`` and lever ``r`` (components; floats or arrays alike)."""
-    r_lv = _rotate(level, r)
-    disp = (r_lv[0] - r[0], r_lv[1] - r[1], r_lv[2] - r[2])
-    wxr = (w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0])
-    vel_lv = _rotate(level, wxr)
-    off_n = _rotate(yaw, (disp[0] + r[0], disp[1] + r[1], disp[2] + r[2]))
-    return disp, vel_lv, off_n, _rotate(yaw, vel_lv)
+    """:func:`lever_terms` of one rate ``w`` and lever ``r``: their 12 components in order (floats or arrays alike).
+
+    ``level`` and ``yaw`` are the :func:`_matrix` entries of ``R_lv`` and
+    ``Rz(psi)``. Each product ``C u`` sums its rows as ``(C_i0 u_0 + C_i2 u_2) +
+    C_i1 u_1``, the order of ``np.einsum`` on three terms, so that the scalar and
+    the array path give the same bits; the four products are written out (no call
+    per product: this runs per epoch and point in the daemon's one-sample path).
+    """
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = level
+    b00, b01, b02, b10, b11, b12, b20, b21, b22 = yaw
+    r0, r1, r2 = r
+    w0, w1, w2 = w
+    d0 = ((a00 * r0 + a02 * r2) + a01 * r1) - r0                            # (R_lv - I) r
+    d1 = ((a10 * r0 + a12 * r2) + a11 * r1) - r1
+    d2 = ((a20 * r0 + a22 * r2) + a21 * r1) - r2
+    x0, x1, x2 = w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0    # w x r
+    v0 = (a00 * x0 + a02 * x2) + a01 * x1                                   # R_lv (w x r)
+    v1 = (a10 * x0 + a12 * x2) + a11 * x1
+    v2 = (a20 * x0 + a22 * x2) + a21 * x1
+    o0, o1, o2 = d0 + r0, d1 + r1, d2 + r2                                  # R_lv r
+    return (d0, d1, d2, v0, v1, v2,
+            (b00 * o0 + b02 * o2) + b01 * o1, (b10 * o0 + b12 * o2) + b11 * o1, (b20 * o0 + b22 * o2) + b21 * o1,
+            (b00 * v0 + b02 * v2) + b01 * v1, (b10 * v0 + b12 * v2) + b11 * v1, (b20 * v0 + b22 * v2) + b21 * v1)
 
 
 def lever_terms(roll: Array, pitch: Array, heading: Array, rate_b: Array,
@@ -236,17 +288,18 @@ def lever_terms(roll: Array, pitch: Array, heading: Array, rate_b: Array,
     """Rigid-body terms (N, P, 3) for levers (P, 3): ``(R_lv - I) r``, ``R_lv (w x r)``, ``C_nb r``, ``C_nb (w x r)``."""
     n, p = np.shape(roll)[0], levers_b.shape[0]
     if n * p <= SMALL_BLOCK:                             # per epoch and point on floats
-        trig = [(math.cos(a), math.sin(a), math.cos(b), math.sin(b), math.cos(c), math.sin(c))
-                for a, b, c in zip(np.asarray(roll).tolist(), np.asarray(pitch).tolist(), np.asarray(heading).tolist())]
-        rows = [_rigid(g[:4] + (1.0, 0.0), (1.0, 0.0, 1.0, 0.0) + g[4:], w, r)
-                for g, w in zip(trig, np.asarray(rate_b).tolist()) for r in levers_b.tolist()]
+        cos, sin, levers, rows = math.cos, math.sin, levers_b.tolist(), []
+        for a, b, c, w in zip(np.asarray(roll).tolist(), np.asarray(pitch).tolist(), np.asarray(heading).tolist(),
+                              np.asarray(rate_b).tolist()):
+            level = _matrix((cos(a), sin(a), cos(b), sin(b), 1.0, 0.0))
+            yaw = _matrix((1.0, 0.0, 1.0, 0.0, cos(c), sin(c)))
+            rows.extend([_rigid(level, yaw, w, r) for r in levers])
         out = np.array(rows, dtype=float).reshape(n, p, 4, 3)
-    else:
+    else:                                                # (N, 1) epochs against (1, P) levers
         cr, sr, cp, sp, ch, sh = (f(a)[:, None] for a in (roll, pitch, heading) for f in (np.cos, np.sin))
-        one, zero = np.ones_like(cr), np.zeros_like(cr)
-        w, r = tuple(rate_b[:, None, k] for k in range(3)), tuple(levers_b[None, :, k] for k in range(3))
-        terms = _rigid((cr, sr, cp, sp, one, zero), (one, zero, one, zero, ch, sh), w, r)
-        out = np.stack([np.stack(np.broadcast_arrays(*v), axis=-1) for v in terms], axis=2)
+        terms = _rigid(_matrix((cr, sr, cp, sp, 1.0, 0.0)), _matrix((1.0, 0.0, 1.0, 0.0, ch, sh)),
+                       tuple(rate_b[:, None, k] for k in range(3)), tuple(levers_b[None, :, k] for k in range(3)))
+        out = np.stack(terms, axis=-1).reshape(n, p, 4, 3)
     return out[:, :, 0], out[:, :, 1], out[:, :, 2], out[:, :, 3]
 
 
@@ -311,10 +364,12 @@ class _History:
         inside = (t >= ts[0]) & (t <= ts[-1])
         if not inside.any():
             return out
-        lo = max(0, int(np.searchsorted(ts, t[inside].min())) - 1)
-        hi = int(np.searchsorted(ts, t[inside].max())) + 1
+        rows = slice(None) if inside.all() else inside
+        t_in = t[rows]
+        lo = max(0, int(np.searchsorted(ts, t_in.min())) - 1)
+        hi = int(np.searchsorted(ts, t_in.max())) + 1
         for k in range(self._v.shape[1]):
-            out[inside, k] = np.interp(t[inside], ts[lo:hi], self._v[lo:hi, k])
+            out[rows, k] = np.interp(t_in, ts[lo:hi], self._v[lo:hi, k])
         return out
 
     def _at(self, x: float) -> list[float]:
@@ -329,6 +384,8 @@ class _History:
 AXES = ("down", "north", "east")
 DESIGN_PHASE_S = {"down": 0.0, "north": 20.0, "east": 40.0}
 _NAN4 = (math.nan, math.nan, math.nan, math.nan)
+SURGE_SWAY_RUN = 4                    # blocks from this many epochs run the surge/sway filters at once (cheaper
+                                      # from 4 on, measured; the one-sample path keeps SurgeSway.update_ne)
 
 
 def heading_frame(north: Array, east: Array, cos_psi: Array, sin_psi: Array) -> tuple[Array, Array]:
@@ -464,23 +521,38 @@ class MotionPoints:
 
     def _surge_sway_ne(self, t: Array, a_n: Array, a_e: Array, psi_dot: Array) -> tuple[Array, Array, Array]:
         """North/east displacement per epoch (adaptive where designed) and the settled flag."""
-        ss, rows, settled, turning = self.surge_sway, [], [], []
-        t_l = t.tolist()
-        for ti, a_ni, a_ei, ri in zip(t_l, a_n.tolist(), a_e.tolist(), psi_dot.tolist()):
-            ok = self._t_prev is not None and ti > self._t_prev
-            rows.append(ss.update_ne(a_ni, a_ei, ri, ti - self._t_prev) if ok else _NAN4)  # type: ignore[operator]
-            self._t_prev = ti
-            settled.append(ss.settled)
-            turning.append(ss.manoeuvring)
+        x_n, x_e, v_n, v_e, settled, turning = self._surge_sway_filters(t.tolist(), a_n.tolist(), a_e.tolist(),
+                                                                        psi_dot.tolist())
         if any(turning):                                    # a manoeuvre: measure the sea again
-            k = [math.floor(ti / self.delayed["north"].bin_s) for ti, m in zip(t_l, turning) if m]
+            k = [math.floor(ti / self.delayed["north"].bin_s) for ti, m in zip(t.tolist(), turning) if m]
             for ax in AXES[1:]:
                 self.auto[ax].restart(k[0], self.delayed[ax].m)
                 self.auto[ax].restart(k[-1], self.delayed[ax].m)
-        out = np.array(rows, dtype=float).reshape(-1, 4)
-        x_n, _, ok_n = self._adapt("north", t, a_n, out[:, 0], out[:, 2])
-        x_e, _, ok_e = self._adapt("east", t, a_e, out[:, 1], out[:, 3])
+        x_n, _, ok_n = self._adapt("north", t, a_n, np.array(x_n, dtype=float), np.array(v_n, dtype=float))
+        x_e, _, ok_e = self._adapt("east", t, a_e, np.array(x_e, dtype=float), np.array(v_e, dtype=float))
         return x_n, x_e, np.array(settled, dtype=bool) & ok_n & ok_e
+
+    def _surge_sway_filters(self, t: list[float], a_n: list[float], a_e: list[float], psi_dot: list[float]) -> NeRun:
+        """:class:`SurgeSway` per epoch: ``(x_n, x_e, v_n, v_e, settled, manoeuvring)`` lists (NaN before the first
+        epoch and where the time does not increase); a run of increasing epochs in one call."""
+        ss, t_prev = self.surge_sway, self._t_prev
+        self._t_prev = t[-1] if t else t_prev
+        if len(t) >= SURGE_SWAY_RUN and t_prev is not None:
+            dt = [b - a for a, b in zip([t_prev, *t], t)]
+            if all(d > 0.0 for d in dt):                   # ti > t_prev for each
+                return ss.update_ne_run(a_n, a_e, psi_dot, dt)
+        x_n, x_e, v_n, v_e, settled, turning = [], [], [], [], [], []
+        for ti, a_ni, a_ei, ri in zip(t, a_n, a_e, psi_dot):
+            ok = t_prev is not None and ti > t_prev
+            row = ss.update_ne(a_ni, a_ei, ri, ti - t_prev) if ok else _NAN4  # type: ignore[operator]
+            t_prev = ti
+            x_n.append(row[0])
+            x_e.append(row[1])
+            v_n.append(row[2])
+            v_e.append(row[3])
+            settled.append(ss.settled)
+            turning.append(ss.manoeuvring)
+        return x_n, x_e, v_n, v_e, settled, turning
 
 
 POINT_QUANTITIES = ("heave", "heave_rate", "surge", "sway", "delayed_heave", "delayed_heave_rate",

@@ -32,7 +32,6 @@ heave at ``delayed_t``. Last, per point (``cg`` first, then each
 from __future__ import annotations
 
 import math
-from itertools import compress
 from pathlib import Path
 from typing import TextIO
 
@@ -50,7 +49,7 @@ MOTION_COLUMNS = (("surge", "%.4f"), ("sway", "%.4f"), ("heave_period", "%.2f"),
                   ("surge_sway_settled", "%d"), ("heave_adaptive", "%d"), ("delayed_t", "%.5f"),
                   ("delayed_heave", "%.4f"), ("delayed_heave_rate", "%.4f"), ("delayed_surge", "%.4f"),
                   ("delayed_sway", "%.4f"), ("heave_divergence", "%.4f"), ("divergence_alarm", "%d"))
-MAX_ROW_FORMATS = 4096
+RUN_SHARE = 4                 # a column with fewer runs of one value than a quarter of its rows: once per run
 _POINT_FORMATS = dict.fromkeys(POINT_QUANTITIES, "%.4f") | {"lat": "%.9f", "lon": "%.9f", "h": "%.3f"}
 
 
@@ -63,52 +62,63 @@ def motion_header(names: tuple[str, ...] = ("cg",)) -> tuple[str, ...]:
 COLUMNS = BASE_COLUMNS + motion_header()
 
 
-def _motion_table(mb: MotionBlock, names: tuple[str, ...]) -> tuple[np.ndarray, tuple[str, ...]]:
-    """The motion columns of a block as one (N, M) float table (lat/lon in degrees) and their formats."""
+def _head_columns(b: SolutionBlock) -> list[np.ndarray]:
+    """The numeric columns before ``quality`` (angles in degrees), in the order of ``_FORMATS``."""
     deg = 180.0 / math.pi
-    cols = [np.asarray(getattr(mb, name), dtype=float) for name, _ in MOTION_COLUMNS]
-    fmts = [fmt for _, fmt in MOTION_COLUMNS]
+    return [b.t, b.lat * deg, b.lon * deg, b.h, *b.vel_n.T, b.roll * deg, b.pitch * deg, b.heading * deg, b.heave,
+            b.heave_rate, *(b.sigma_att * deg).T, b.sigma_h]
+
+
+def _motion_columns(mb: MotionBlock, names: tuple[str, ...]) -> list[tuple[np.ndarray, str]]:
+    """The motion columns of a block (lat/lon in degrees) with their formats, in file order."""
+    deg = 180.0 / math.pi
+    cols = [(np.asarray(getattr(mb, name), dtype=float), fmt) for name, fmt in MOTION_COLUMNS]
     per_point = point_columns(mb)
     for p in names:
         for q in POINT_QUANTITIES:
             col = per_point[f"{p}_{q}"]
-            cols.append(col * deg if q in ("lat", "lon") else col)
-            fmts.append(_POINT_FORMATS[q])
-    return np.column_stack(cols), tuple(fmts)
+            cols.append((col * deg if q in ("lat", "lon") else col, _POINT_FORMATS[q]))
+    return cols
 
 
-class _RowFormat:
-    """``%``-format strings of a row for each pattern of empty (non-finite) fields, made once each.
+def _format_column(col: np.ndarray, fmt: str) -> list[str]:
+    """Each value as ``fmt % x``, an empty field where it is not finite (unknown).
 
-    A field is ``fmt % x``, or empty when ``x`` is not finite (unknown); the whole
-    row is one ``%`` operation on its finite values, which gives the same text as
-    formatting field by field and joining with commas.
+    The text is that of formatting value by value; each run of identical values
+    (bit for bit: flags, the heave period, an unknown quantity, the attitude sigmas
+    of a segment) is formatted once, and a column of distinct values in one ``%``
+    operation, since formatting the floats is most of a replay's writing.
     """
+    n = col.size
+    bits = col.view(np.int64)
+    starts = np.flatnonzero(bits[1:] != bits[:-1]) + 1
+    if starts.size * RUN_SHARE < n:
+        out: list[str] = []
+        edges = [0, *starts.tolist(), n]
+        for x, i0, i1 in zip(col[edges[:-1]].tolist(), edges[:-1], edges[1:]):
+            out += [fmt % x if math.isfinite(x) else ""] * (i1 - i0)
+        return out
+    values = col.tolist()
+    if np.isfinite(col).all():
+        return ("\n".join([fmt] * n) % tuple(values)).split("\n")
+    return [fmt % x if math.isfinite(x) else "" for x in values]
 
-    def __init__(self, fmts: tuple[str, ...]) -> None:
-        self.fmts = fmts
-        self.full = ",".join(fmts)
-        self._by_mask: dict[tuple[bool, ...], str] = {}
 
-    def __call__(self, mask: tuple[bool, ...]) -> str:
-        fmt = self._by_mask.get(mask)
-        if fmt is None:
-            if len(self._by_mask) >= MAX_ROW_FORMATS:      # bounded: a long run meets few patterns
-                self._by_mask.clear()
-            fmt = self._by_mask[mask] = ",".join(f if ok else "" for f, ok in zip(self.fmts, mask))
-        return fmt
+class _Columns:
+    """The text columns of a block, a column of the same format and bits formatted once (the CG's columns
+    repeat the IMU's when its lever arm is zero)."""
 
+    def __init__(self) -> None:
+        self.texts: list[list[str]] = []
+        self._done: dict[tuple[str, bytes], list[str]] = {}
 
-def _format_rows(table: np.ndarray, fmt: _RowFormat) -> list[str]:
-    """Each row of ``table`` (N, M) as text, empty fields where not finite."""
-    finite = np.isfinite(table)
-    rows, full = table.tolist(), fmt.full
-    if finite.all():
-        return [full % tuple(r) for r in rows]
-    out = []
-    for r, ok, mask in zip(rows, finite.all(axis=1).tolist(), finite.tolist()):
-        out.append(full % tuple(r) if ok else fmt(tuple(mask)) % tuple(compress(r, mask)))
-    return out
+    def add(self, col: np.ndarray, fmt: str) -> None:
+        col = np.ascontiguousarray(col, dtype=float)
+        key = (fmt, col.tobytes())
+        text = self._done.get(key)
+        if text is None:
+            text = self._done[key] = _format_column(col, fmt)
+        self.texts.append(text)
 
 
 class SolutionWriter:
@@ -119,8 +129,6 @@ class SolutionWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._f: TextIO = open(self.path, "w", encoding="ascii", newline="\n")
         self._names: tuple[str, ...] | None = None     # point names: the header is written with the first block
-        self._head = _RowFormat(_FORMATS)
-        self._motion: _RowFormat | None = None
         self.rows = 0
 
     def _header(self, names: tuple[str, ...]) -> None:
@@ -129,25 +137,21 @@ class SolutionWriter:
             self._f.write(",".join(BASE_COLUMNS + motion_header(names)) + "\n")
 
     def write(self, b: SolutionBlock) -> None:
-        deg = 180.0 / math.pi
-        cols = np.column_stack([b.t, b.lat * deg, b.lon * deg, b.h, b.vel_n, b.roll * deg, b.pitch * deg,
-                                b.heading * deg, b.heave, b.heave_rate, b.sigma_att * deg, b.sigma_h])
         self._header(b.motion.names if b.motion is not None else ("cg",))
         n = b.t.size
-        health = b.health if b.health is not None else [""] * n
-        heads = _format_rows(cols, self._head)
+        if n == 0:
+            return
+        cols = _Columns()
+        for col, fmt in zip(_head_columns(b), _FORMATS):
+            cols.add(col, fmt)
+        cols.texts += [[str(q) for q in b.quality.tolist()], b.status, b.health if b.health is not None else [""] * n]
         if b.motion is None:
-            empty = "," * (len(MOTION_COLUMNS) + len(self._names or ()) * len(POINT_QUANTITIES))
-            tails = [empty] * n
+            cols.texts += [[""] * n] * (len(MOTION_COLUMNS) + len(self._names or ()) * len(POINT_QUANTITIES))
         else:
-            table, fmts = _motion_table(b.motion, self._names or ())
-            if self._motion is None or self._motion.fmts != fmts:
-                self._motion = _RowFormat(fmts)
-            tails = ["," + t for t in _format_rows(table, self._motion)]
-        lines = [f"{head},{q},{st},{hs}{tail}"
-                 for head, q, st, hs, tail in zip(heads, b.quality.tolist(), b.status, health, tails)]
-        if lines:
-            self._f.write("\n".join(lines) + "\n")
+            for col, fmt in _motion_columns(b.motion, self._names or ()):
+                cols.add(col, fmt)
+        lines = list(map(",".join, zip(*cols.texts)))
+        self._f.write("\n".join(lines) + "\n")
         self.rows += len(lines)
 
     def flush(self) -> None:

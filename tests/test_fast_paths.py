@@ -15,7 +15,7 @@ import pytest
 
 from seapath.fusion import heave_auto, heave_delayed, lever, navigator
 from seapath.fusion.heave import RealtimeHeave
-from seapath.fusion.heave_delayed import DelayedHeave, _interp_increasing, _lagrange4, _lagrange4_at
+from seapath.fusion.heave_delayed import DelayedHeave, interp_between
 from seapath.fusion.lever import MotionConfig, MotionPoints, lever_terms, place
 from seapath.fusion.navigator import PositionTracker
 from seapath.fusion.rotation import euler_to_dcm
@@ -40,16 +40,24 @@ def test_interp_matches_numpy() -> None:
         xp = np.cumsum(rng.uniform(1e-4, 0.02, rng.integers(2, 12)))
         fp = rng.normal(size=xp.size)
         fp[rng.random(xp.size) < 0.1] = math.nan
-        for x in [*rng.uniform(xp[0] - 0.01, xp[-1] + 0.01, 8), *xp]:
-            assert same(_interp_increasing(float(x), xp.tolist(), fp.tolist()), np.interp(x, xp, fp))
+        for x in [*rng.uniform(xp[0], xp[-1], 8), *xp[:-1]]:
+            j = int(np.searchsorted(xp, x, side="right")) - 1
+            assert same(interp_between(float(x), *xp[j:j + 2].tolist(), *fp[j:j + 2].tolist()), np.interp(x, xp, fp))
 
 
 @pytest.mark.filterwarnings("ignore:invalid value encountered in cast")
-def test_lagrange_matches_array() -> None:
+def test_delayed_interpolation_matches_array(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The delayed heave and rate between bin centres: epoch by epoch, and all epochs at once."""
     rng = np.random.default_rng(2)
-    series = rng.normal(size=50)
-    u = np.concatenate([rng.uniform(-3.0, 53.0, 500), [math.nan, 1.0, 47.0, 48.0]])
-    assert same([_lagrange4_at(series, x) for x in u.tolist()], _lagrange4(series, u))
+    dh = DelayedHeave(20.0)
+    dh._x, dh._v, dh._k_out0 = rng.normal(size=50), rng.normal(size=50), 7
+    u = np.concatenate([rng.uniform(-3.0, 53.0, 500), [1.0, 47.0, 48.0]])
+    t = np.concatenate([(u + 0.5 + dh._k_out0) * dh.bin_s, [math.nan, math.inf]])
+    small = [dh.at(t[i:i + 1]) for i in range(t.size)]
+    force_arrays(monkeypatch)
+    x, v = dh.at(t)
+    assert same([a[0] for a, _ in small], x) and same([b[0] for _, b in small], v)
+    assert np.isfinite(x).sum() > 400 and np.isnan(x[-2:]).all()
 
 
 def old_lever_terms(roll, pitch, heading, rate_b, levers_b):  # type: ignore[no-untyped-def]
@@ -115,7 +123,7 @@ def run_motion(blocks: list[int], d: dict[str, np.ndarray]) -> lever.MotionBlock
     return lever.MotionBlock.concat(out)
 
 
-@pytest.mark.parametrize("blocks, duration_s", [([1], 50.0), ([7, 1, 13], 330.0)])
+@pytest.mark.parametrize("blocks, duration_s", [([1], 50.0), ([7, 1, 13], 330.0), ([40, 250], 330.0)])
 def test_motion_points_same_bits(blocks: list[int], duration_s: float, monkeypatch: pytest.MonkeyPatch) -> None:
     """Delayed heave, auto heave (after its first design), surge/sway, history, divergence, points: both paths."""
     d = sea(duration_s, 3)
@@ -127,6 +135,19 @@ def test_motion_points_same_bits(blocks: list[int], duration_s: float, monkeypat
             assert same(getattr(small, f), getattr(arrays, f)), f
     assert np.isfinite(small.delayed_heave).sum() > 1000
     assert small.heave_adaptive.any() or duration_s < 300.0
+
+
+def test_surge_sway_runs_same_bits(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Blocks of several epochs run the surge/sway filters at once (SurgeSway.update_ne_run): the bits of one
+    epoch at a time."""
+    d = sea(330.0, 4)
+    runs = run_motion([40, 3, 17, 1, 250], d)
+    monkeypatch.setattr(lever, "SURGE_SWAY_RUN", 10**9)
+    one_by_one = run_motion([40, 3, 17, 1, 250], d)
+    for f in lever.MotionBlock.__dataclass_fields__:
+        if f != "names":
+            assert same(getattr(runs, f), getattr(one_by_one, f)), f
+    assert runs.surge_sway_settled.any() and np.isfinite(runs.surge).sum() > 60000
 
 
 def test_delayed_heave_irregular_epochs(monkeypatch: pytest.MonkeyPatch) -> None:
