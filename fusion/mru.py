@@ -45,6 +45,7 @@ from . import earth
 from .calibration import ImuCalibration
 from .gyro_kf import GyroErrorKf, GyroKfNoise
 from .mru_block import BlockBuilder, MruBlock
+from .mru_measurements import ALIGNING, NOMINAL, Block12Measurements, _wrap
 from .rotation import quat_to_dcm
 from .speedlog import SpeedLogState
 from .strapdown import (Quat, Vec, cross, euler_to_quat, exp_series, qmul, qnormalize, quat_to_euler, rotate,
@@ -54,8 +55,6 @@ from .types import CourseOverGround, Heading, SpeedLog
 Array = NDArray[np.float64]
 DEG = math.pi / 180.0
 
-ALIGNING = "ALIGNING"
-NOMINAL = "NOMINAL"
 
 
 @dataclass(frozen=True)
@@ -101,7 +100,7 @@ class MruConfig:
 RUN_MIN_SAMPLES = 8     # blocks from this size on take the run path (Mru._run)
 
 
-class Mru:
+class Mru(Block12Measurements):
     """Strap-down attitude core with gravity erection and gyro error Kalman filter."""
 
     def __init__(self, cfg: MruConfig) -> None:
@@ -443,47 +442,6 @@ class Mru:
         self._lever_v_start = self._lever_velocity_n(w_b)
         self._check_aligned(t)
 
-    def _update_tilt(self, z: Array, T: float) -> None:
-        alpha = min(1.0, T / self.cfg.tilt_noise_window_s)
-        self._tilt_ms += alpha * (float(np.mean(z**2)) - self._tilt_ms)
-        r = max(self._tilt_ms, self.cfg.tilt_noise_floor_rad**2)
-        R = np.eye(2) * r
-        if self.status == NOMINAL:
-            nis = (z - self.kf.x[0:2]) ** 2 / np.array([self.kf.innovation_variance(i, r) for i in (0, 1)])
-            if np.any(nis > self.cfg.gate_sigma**2):
-                self.counters["tilt_rejected"] += 1
-                return
-        self.last_nis[0:2] = self.kf.update(z, np.array([0, 1]), R)
-
-    def _update_heading(self) -> None:
-        z, r = None, None
-        if self._heading_n:
-            z, r = self._heading_sum / self._heading_n, self._heading_var
-        elif self._acc_mag_n and math.isfinite(self.cfg.magnetic_variation_rad) and self.heading_known:
-            b = self._acc_b
-            z = _wrap(self.cfg.magnetic_variation_rad - math.atan2(b[1], b[0]))    # eq. (10), derived sign
-            r = self.cfg.magnetic_sigma_rad**2
-        self._heading_sum, self._heading_n = 0.0, 0
-        if z is None or r is None:
-            return
-        if self.status == NOMINAL and z**2 > self.cfg.gate_sigma**2 * self.kf.innovation_variance(2, r):
-            self.counters["heading_rejected"] += 1
-            return
-        self.last_nis[2] = self.kf.update(np.array([z]), np.array([2]), np.array([[r]]))[0]
-
-    def _check_aligned(self, t: float) -> None:
-        if self.status == NOMINAL:
-            return
-        sig = self.kf.sigma_attitude
-        heading_ok = (not self._heading_aided()) or sig[2] < self.cfg.aligned_heading_sigma_rad
-        if max(sig[0], sig[1]) < self.cfg.aligned_tilt_sigma_rad and heading_ok:
-            self.status = NOMINAL
-            self.aligned_at = t
-
-    def _heading_aided(self) -> bool:
-        return self._last_heading_meas is not None or (
-            self.cfg.use_magnetometer and math.isfinite(self.cfg.magnetic_variation_rad))
-
     def apply_external_attitude(self, eps_n: Array, cov_n: Array, gyro_bias_b: Array, accel_bias_b: Array,
                                 t: float, hold_s: float = 2.0) -> Array | None:
         """Attitude error measured by the GNSS smoother (the Seapath extension of block 11).
@@ -623,7 +581,3 @@ class Mru:
         if v is not None:
             w = w + earth.transport_rate_n(self._lat, self._h, np.array(v))
         return (float(w[0]), float(w[1]), float(w[2]))
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
