@@ -76,6 +76,11 @@ class InputReader:
     def start(self) -> None:
         self._thread.start()
 
+    @property
+    def native_id(self) -> int:
+        """The reader thread's kernel id once started (for its scheduling policy), else 0."""
+        return self._thread.native_id or 0
+
     def stop(self) -> None:
         self._stop.set()
         self._interrupt()

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -244,6 +245,17 @@ class ZenohSection:
 
 
 @dataclass(frozen=True)
+class SchedulingSection:
+    realtime_priority: int = _key(0, 0, 99, doc="Linux SCHED_FIFO priority of the 200 Hz loop and the IMU "
+                                  "input's reader thread; 0: normal scheduling. Needs CAP_SYS_NICE or "
+                                  "LimitRTPRIO (config/systemd/seapath.service); refused: logged once, the "
+                                  "daemon runs on at normal priority")
+    realtime_cpu: int = _key(-1, -1, 4095, doc="the CPU that the loop and the IMU reader run on, and the "
+                             "smoother process not (on two cores: the other one); -1: any CPU, as the "
+                             "kernel chooses")
+
+
+@dataclass(frozen=True)
 class Config:
     vessel: VesselSection = field(default_factory=VesselSection)
     imu: ImuSection = field(default_factory=ImuSection)
@@ -259,6 +271,7 @@ class Config:
     health: HealthSection = field(default_factory=HealthSection)
     monitoring_point: tuple = field(default_factory=tuple)
     zenoh: ZenohSection = field(default_factory=ZenohSection)
+    scheduling: SchedulingSection = field(default_factory=SchedulingSection)
     path: str = ""
 
 
@@ -267,7 +280,7 @@ _SECTION_TYPES = {"vessel": VesselSection, "imu": ImuSection, "mru": MruSection,
                   "heave": HeaveSection, "smoother": SmootherSection, "source": SourceSection, "output": OutputSection, "log": LogSection,
                   "health": HealthSection,
                   "monitoring_point": MonitoringPointSection, "input": InputSection,
-                  "recording": RecordingSection, "zenoh": ZenohSection}
+                  "recording": RecordingSection, "zenoh": ZenohSection, "scheduling": SchedulingSection}
 _ARRAYS = ("input", "output")
 MAX_MONITORING_POINTS = 4
 _RESERVED_POINT_NAMES = ("cg", "imu")
@@ -399,6 +412,15 @@ def load(path: str | Path | None) -> Config:
 def effective(cfg: Config) -> dict:
     """The effective configuration as plain data (for the log and the zenoh config query)."""
     return dataclasses.asdict(cfg)
+
+
+def smoother_cpus(cfg: Config) -> frozenset[int] | None:
+    """The CPUs of the smoother process: all this process may use but ``[scheduling] realtime_cpu``."""
+    cpu = cfg.scheduling.realtime_cpu
+    if cpu < 0 or not hasattr(os, "sched_getaffinity"):
+        return None
+    others = frozenset(os.sched_getaffinity(0)) - {cpu}
+    return others or None
 
 
 def calibration_path(cfg: Config) -> Path | None:

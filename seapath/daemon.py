@@ -37,6 +37,7 @@ import dataclasses
 import gc
 import logging
 import math
+import os
 import signal
 import sys
 import threading
@@ -53,6 +54,7 @@ from .io.nmea_in import NmeaDecoder, NmeaGnssAssembler
 from .outputs import Publisher, check_section
 from .processor import Processor, Snapshot, SolutionBlock
 from .recording import NavStepper, build_health, gnss_inputs, input_specs
+from .scheduling import RealtimeThreads
 from .solution import DelayedWriter, SolutionWriter, delayed_path
 from .sources import LiveSource, SimulatorSource, SourceBlock
 from .zenoh_link import ZenohLink
@@ -180,6 +182,10 @@ def check_runtime(cfg: config_mod.Config) -> None:
         for sec, spec in zip(cfg.input, specs):
             make_reader(sec, spec.name)
     build_health(cfg, time.monotonic)
+    cpu = cfg.scheduling.realtime_cpu
+    if cpu >= 0 and hasattr(os, "sched_getaffinity") and cpu not in os.sched_getaffinity(0):
+        raise config_mod.ConfigError(f"[scheduling] realtime_cpu: expected one of the CPUs this process may use "
+                                     f"({', '.join(map(str, sorted(os.sched_getaffinity(0))))}), found {cpu}")
 
 
 class Daemon:
@@ -201,6 +207,7 @@ class Daemon:
         self.log_files: Any = None                  # seapath.logsetup.LogFiles: reopened on SIGHUP
         self.reopen = threading.Event()             # set by SIGHUP; the loop reopens the log files
         self._link: ZenohLink | None = None         # [zenoh]: publications, queryables, liveliness
+        self.realtime: RealtimeThreads | None = None  # [scheduling]: the threads given SCHED_FIFO, during run()
         self._activity: dict[str, tuple[int, int]] = {}
         self._proc: Processor | None = None
         self._feed: health_mod.PipelineFeed | None = None
@@ -253,9 +260,16 @@ class Daemon:
             # the zenoh thread pauses from an IMU sample's arrival until its telegrams are out
             self._link.hold = lambda: loop.critical or source.imu_ready.is_set()
         source.start()
+        rt = RealtimeThreads(cfg.scheduling.realtime_priority, cfg.scheduling.realtime_cpu)
+        if isinstance(source, LiveSource):
+            # the loop (this thread) and the IMU reader, whose receive stamp starts the latency
+            imu = source.readers[source.pipeline.imu_index]
+            rt.apply([("loop", 0)] + ([(f"input {imu.name}", imu.native_id)] if imu.native_id else []))
+        self.realtime = rt
         try:
             loop.run()
         finally:
+            rt.restore()
             self.snapshot = proc.snapshot
             proc.close()
             source.close()

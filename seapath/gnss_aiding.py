@@ -109,11 +109,16 @@ def dispatch_batch(sm: GnssSmoother, items: list[tuple[str, tuple]]) -> list[Smo
 WORKER_NICE = 5     # the smoother process yields the CPU to the 200 Hz path (its answers may come late)
 
 
-def _worker(cfg: SmootherConfig, inq: Any, outq: Any) -> None:
+def _worker(cfg: SmootherConfig, inq: Any, outq: Any, cpus: frozenset[int] | None = None) -> None:
     try:
         os.nice(WORKER_NICE)
     except OSError:       # not allowed here: run at the daemon's priority
         pass
+    if cpus:              # [scheduling] realtime_cpu: off the 200 Hz path's CPU (before gtsam starts threads)
+        try:
+            os.sched_setaffinity(0, cpus)
+        except OSError as e:
+            log.warning("smoother process: CPUs %s refused (%s); running on any", sorted(cpus), e)
     sm = GnssSmoother(cfg)
     n = 0
     while True:
@@ -134,8 +139,9 @@ def _worker(cfg: SmootherConfig, inq: Any, outq: Any) -> None:
 class ProcessSmoother:
     """The smoother in its own process; never blocks the caller (see module doc)."""
 
-    def __init__(self, cfg: SmootherConfig, max_queue: int = 2000) -> None:
+    def __init__(self, cfg: SmootherConfig, max_queue: int = 2000, cpus: frozenset[int] | None = None) -> None:
         self.cfg, self.max_queue = cfg, max_queue
+        self.cpus = cpus                 # the worker's CPUs (config.smoother_cpus), None: any
         self.dropped = 0
         self.late = 0
         self.restarts = 0
@@ -149,7 +155,8 @@ class ProcessSmoother:
         ctx = mp.get_context("spawn")
         self.inq = ctx.Queue(maxsize=self.max_queue)
         self.outq = ctx.Queue()
-        self.proc = ctx.Process(target=_worker, args=(self.cfg, self.inq, self.outq), name="seapath-smoother",
+        self.proc = ctx.Process(target=_worker, args=(self.cfg, self.inq, self.outq, self.cpus),
+                                name="seapath-smoother",
                                 daemon=True)
         self.proc.start()
 
@@ -481,7 +488,8 @@ class GnssAiding:
         self.link.close()
 
 
-def make_link(cfg: SmootherConfig, mode: str) -> InlineSmoother | ProcessSmoother:
+def make_link(cfg: SmootherConfig, mode: str, cpus: frozenset[int] | None = None) -> InlineSmoother | ProcessSmoother:
+    """``mode`` "process": in a worker process on ``cpus`` (None: any); else in this one."""
     if mode == "process":
-        return ProcessSmoother(cfg)
+        return ProcessSmoother(cfg, cpus=cpus)
     return InlineSmoother(replace(cfg))

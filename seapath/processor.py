@@ -229,7 +229,8 @@ class Processor:
         self._exported: list[MotionInputs] | None = None   # export_motion(): the chain runs elsewhere
         self.gnss: GnssAiding | None = None
         if "gnss" in self.aiding and cfg.smoother.enabled and smoother != "off":
-            self.gnss = GnssAiding(make_link(GnssAiding.config(cfg), smoother), self.mru, self.nav)
+            self.gnss = GnssAiding(make_link(GnssAiding.config(cfg), smoother, config_mod.smoother_cpus(cfg)),
+                                   self.mru, self.nav)
 
     # ---------------------------------------------------------------- public
     def push(self, imu: ImuArrays, events: Iterable[Any] = ()) -> SolutionBlock:
