@@ -277,14 +277,29 @@ def service_latency(d: dict) -> list[list[str]]:
         return [[f"service latency, {label}", percentile_text(v), "latency"] for label, v in find_percentiles(d)]
     lat = (f"p50 {num(d['latency_ms_p50'], '.2f')} ms, p99 {num(d['latency_ms_p99'], '.2f')} ms, "
            f"max {num(d['latency_ms_max'], '.1f')} ms over {d.get('samples', '?')} steps "
-           f"({d.get('duration_s', '?')} s, {d.get('scenario', '')}; smoother and zenoh active)")
+           f"({d.get('duration_s', '?')} s, {d.get('scenario', '')}; smoother and zenoh active")
+    rt = d.get("realtime")
+    if rt:
+        lat += (f"; SCHED_FIFO {rt['priority']} on CPU {rt['cpu']}" if rt.get("threads") and rt["priority"]
+                else "; normal scheduling")
+    lat += ")"
+    fs = d.get("from_send")
+    if fs:
+        lat += (f"; from the sensors' send (adds delivery and the reader's wake-up): p50 "
+                f"{num(fs['latency_ms_p50'], '.2f')} ms, p99 {num(fs['latency_ms_p99'], '.2f')} ms")
     gaps = (f"max {num(d['gap_ms_max'], '.1f')} ms, {d.get('gaps_over_20ms', '?')} over 20 ms; the IMU input's own "
             f"gaps: max {num(d.get('input_gap_ms_max'), '.1f')} ms, {d.get('input_gaps_over_20ms', '?')} over 20 ms")
     og = d.get("output_gaps")
     if og:
         gaps += (f"; {og['made_by_sender']} of the output gaps while the sensors' stand-in itself sent no frame "
-                 f"for over 20 ms (its largest gap {num(og['sender_gap_ms_max'], '.1f')} ms), the daemon's own: "
-                 f"{og['daemon_own']}")
+                 f"for over 20 ms (its largest gap {num(og['sender_gap_ms_max'], '.1f')} ms)")
+        if "machine_stalled" in og:
+            ms = d.get("machine_stalls", {})
+            worst = max((c["max_ms"] for c in ms.get("per_cpu", [])), default=float("nan"))
+            gaps += (f", {og['machine_stalled']} inside a stall of the machine itself (a SCHED_FIFO 99 probe per "
+                     f"CPU: {sum(c['stalls'] for c in ms.get('per_cpu', []))} stalls over 2 ms, the longest "
+                     f"{num(worst, '.1f')} ms)")
+        gaps += f", the daemon's own: {og['daemon_own']}"
     return [["service latency, IMU sample arrival to telegram written", lat, "latency"],
             ["output gaps at 200 Hz", gaps, "latency"]]
 

@@ -13,7 +13,8 @@ decoded NMEA record reached the processor, the output sent its rate times the
 simulated time, the smoother answered every batch.
 
 Prints a table and writes ``benchmarks/results/soak.json``. Targets (issue 9):
-RSS flat (end within 10 % + 20 MB of the value after the first simulated hour),
+RSS flat (end within 10 % + 20 MB of the value after the first simulated hour, and
+a trend over the second half of at most 2 MB per simulated day),
 queues bounded, counters consistent.
 """
 from __future__ import annotations
@@ -27,6 +28,8 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+
+import numpy as np
 
 RESULTS = Path(__file__).parent / "results"
 
@@ -103,6 +106,20 @@ def run(hours: float, scenario: str, sample_s: float, partial: Path | None = Non
     return summarise(daemon, rows, hours, wall, tmp)
 
 
+MAX_GROWTH_MB_PER_DAY = 2.0    # RSS trend over the second half of the run: at most this per simulated day
+
+
+def growth_mb_per_day(rows: list[dict], key: str, from_h: float) -> float:
+    """Least-squares slope of ``key`` against simulated time over the rows from ``from_h`` on [MB/day]."""
+    pts = [(r["sim_h"], r[key]) for r in rows if r["sim_h"] >= from_h and r.get(key, float("nan")) == r.get(key)]
+    if len(pts) < 3:
+        return float("nan")
+    h, m = (np.array(x, dtype=float) for x in zip(*pts))
+    if np.ptp(h) <= 0.0:
+        return float("nan")
+    return float(np.polyfit(h, m, 1)[0] * 24.0)
+
+
 def summarise(daemon, rows: list[dict], hours: float, wall_s: float, tmp: Path) -> dict:
     good = [r for r in rows if r["sim_h"] == r["sim_h"]]
     base = next((r for r in good if r["sim_h"] >= min(1.0, hours / 4)), good[0] if good else {})
@@ -115,10 +132,13 @@ def summarise(daemon, rows: list[dict], hours: float, wall_s: float, tmp: Path) 
     sim_s = snap.t - (good[0]["sim_h"] * 3600.0 if good else 0.0) if snap else float("nan")
     rss_ok = bool(end and base and end["rss_mb"] <= base["rss_mb"] * 1.10 + 20.0)
     sm_ok = bool(end and base and end.get("smoother_rss_mb", 0) <= base.get("smoother_rss_mb", 0) * 1.10 + 20.0)
+    # a slow leak passes the bound above within a day and fills the disk of a ship in a year:
+    # the growth over the second half of the run, per simulated day, must be small as well
+    slope = {k: growth_mb_per_day(good, k, hours / 2.0) for k in ("rss_mb", "smoother_rss_mb")}
     counters = snap.counters if snap else {}
     checks = {
-        "rss_flat": rss_ok,
-        "smoother_rss_flat": sm_ok,
+        "rss_flat": rss_ok and slope["rss_mb"] <= MAX_GROWTH_MB_PER_DAY,
+        "smoother_rss_flat": sm_ok and slope["smoother_rss_mb"] <= MAX_GROWTH_MB_PER_DAY,
         "queues_bounded": all(r.get("smoother_queue", 0) < 100 and r.get("zenoh_queue", 0) <= 64 for r in good),
         "no_dropped_smoother_inputs": smoother.get("dropped_inputs", 0) == 0,
         "output_sent_rate_x_time": bool(snap and abs(sent / 4.0 - 20.0 * snap.t) <= 20.0 * 1.0 + 10),
@@ -127,6 +147,8 @@ def summarise(daemon, rows: list[dict], hours: float, wall_s: float, tmp: Path) 
     return {"hours": hours, "wall_s": wall_s, "speedup": hours * 3600.0 / wall_s if wall_s else float("nan"),
             "rss_mb_start": base.get("rss_mb"), "rss_mb_end": end.get("rss_mb"),
             "smoother_rss_mb_start": base.get("smoother_rss_mb"), "smoother_rss_mb_end": end.get("smoother_rss_mb"),
+            "rss_growth_mb_per_day_second_half": slope["rss_mb"],
+            "smoother_rss_growth_mb_per_day_second_half": slope["smoother_rss_mb"],
             "telegram_sets_sent": sent, "smoother": smoother, "counters": counters, "checks": checks,
             "final_states": {k: v.get("state") for k, v in health.get("states", {}).items()},
             "recording_dir": str(tmp), "samples": rows, "sim_s_sampled": sim_s}
@@ -145,7 +167,9 @@ def main(argv: list[str] | None = None) -> int:
     res = run(args.hours, args.scenario, args.sample_s, Path(args.out).with_suffix(".partial.json"))
     print(f"soak {args.scenario} {res['hours']:.1f} h simulated in {res['wall_s']:.0f} s ({res['speedup']:.0f}x)")
     print(f"  RSS daemon {res['rss_mb_start']:.0f} -> {res['rss_mb_end']:.0f} MB, smoother "
-          f"{res['smoother_rss_mb_start']:.0f} -> {res['smoother_rss_mb_end']:.0f} MB")
+          f"{res['smoother_rss_mb_start']:.0f} -> {res['smoother_rss_mb_end']:.0f} MB; trend over the second half "
+          f"{res['rss_growth_mb_per_day_second_half']:.2f} and {res['smoother_rss_growth_mb_per_day_second_half']:.2f}"
+          f" MB per simulated day (at most {MAX_GROWTH_MB_PER_DAY})")
     for k, v in res["checks"].items():
         print(f"  {k:32s} {'ok' if v else 'FAILED'}")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
