@@ -329,6 +329,8 @@ class Daemon:
             self.health["states"] = self.states.report()
         if source.live:
             self.health["latency"] = self.latency.summary()
+        if self.realtime is not None and (self.realtime.priority > 0 or self.realtime.cpu >= 0):
+            self.health["scheduling"] = self.realtime.report()
         if self._link:
             self.health["zenoh"] = self._link.health()
         if self._proc is not None and self._proc.gnss is not None:

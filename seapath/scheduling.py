@@ -34,6 +34,7 @@ class RealtimeThreads:
         self.threads: dict[str, int] = {}             # name -> native thread id, the ones that got it (kept)
         self._saved: list[tuple[int, int, int]] = []  # (tid, policy, priority) before
         self._cpus: list[tuple[int, set[int]]] = []   # (tid, CPUs) before
+        self.pinned: list[str] = []                   # the threads put on :attr:`cpu` (kept)
         self.refused = ""
 
     def apply(self, threads: Iterable[tuple[str, int]]) -> bool:
@@ -63,6 +64,11 @@ class RealtimeThreads:
                      ", ".join(self.threads))
         return ok
 
+    def report(self) -> dict:
+        """For the daemon's health (the zenoh ``status`` query): what was asked and what was given."""
+        return {"realtime_priority": self.priority, "realtime_cpu": self.cpu, "threads": sorted(self.threads),
+                "pinned": sorted(self.pinned), "refused": self.refused}
+
     def _pin(self, threads: list[tuple[str, int]]) -> None:
         """All of them on :attr:`cpu`: the loop wakes on the reader's CPU without an inter-processor interrupt."""
         for name, tid in threads:
@@ -74,7 +80,8 @@ class RealtimeThreads:
                             self.cpu, name, e)
                 continue
             self._cpus.append((tid, before))
-        if self._cpus:
+            self.pinned.append(name)
+        if self.pinned:
             log.info("CPU %d for %s", self.cpu, ", ".join(name for name, _ in threads))
 
     def restore(self) -> None:

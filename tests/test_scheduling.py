@@ -131,6 +131,8 @@ def test_daemon_runs_its_loop_and_imu_reader_fifo(tmp_path: Path):
         assert _policy(0) == os.SCHED_OTHER                  # nor the test's thread
         cpu = {max(os.sched_getaffinity(0))}
         assert os.sched_getaffinity(thread.native_id) == cpu and os.sched_getaffinity(reader.native_id) == cpu
+        report = rt.report()
+        assert report["threads"] == ["input imu", "loop"] and report["pinned"] == ["input imu", "loop"] and not report["refused"]
     finally:
         daemon.stop.set()
         thread.join(timeout=10)
