@@ -63,7 +63,7 @@ log = logging.getLogger(__name__)
 DEG = 180.0 / math.pi
 WATCHDOG_S = 0.01             # live inputs: health checked at least this often without data
 FLUSH_INTERVAL_S = 1.0        # the solution CSV is flushed this often (readable after a kill -9)
-ZENOH_PUSH_S = 0.02           # solution blocks go to the zenoh publisher thread this often
+BATCH_S = 0.02                # solution blocks go to the CSV and the zenoh publisher thread this often
 HEALTH_LOG_INTERVAL_S = 60.0  # health (inputs, recording, outputs) logged this often and at stop
 
 
@@ -270,6 +270,7 @@ class Daemon:
             loop.run()
         finally:
             rt.restore()
+            loop.close_batch()
             self.snapshot = proc.snapshot
             proc.close()
             source.close()
@@ -406,9 +407,9 @@ class _Loop:
         self._wall_last_imu = math.nan     # host time of the last IMU sample (stale outputs run on from it)
         self._write_failed = False
         self.delayed_writer: DelayedWriter | None = None   # the smoother's lagged estimates, beside the solution
-        self._zenoh_blocks: list[SolutionBlock] = []
+        self._blocks: list[SolutionBlock] = []     # solved since the last batch (CSV and zenoh, every BATCH_S)
         self.critical = False              # from the drain of a step with IMU data until its telegrams are out
-        self._last_zenoh = -math.inf
+        self._last_batch = -math.inf
 
     def run(self) -> None:
         d = self.d
@@ -479,33 +480,18 @@ class _Loop:
 
     def _record(self, sol: Any, s: Snapshot) -> None:
         d, now = self.d, time.monotonic()
-        delayed = self.proc.gnss.take_delayed() if self.proc.gnss is not None else []
-        if self.writer and (sol is not None or delayed):
-            try:
-                if sol is not None:
-                    self.writer.write(sol)
-                if delayed:
-                    if self.delayed_writer is None:
-                        self.delayed_writer = DelayedWriter(delayed_path(self.writer.path))
-                    self.delayed_writer.write(delayed)
-                if now - self.last_flush >= FLUSH_INTERVAL_S:
-                    self.last_flush = now
-                    self.writer.flush()
-                    if self.delayed_writer is not None:
-                        self.delayed_writer.flush()
-            except OSError as e:
-                if not self._write_failed:
-                    log.error("solution log %s: %s; navigating on without it", self.writer.path, e)
-                self._write_failed = True
-        if d._link:
-            if sol is not None:
-                self._zenoh_blocks.append(sol)
-            if now - self._last_zenoh >= ZENOH_PUSH_S or d.stop.is_set():
-                # one queue item per 20 ms, not per sample: each hand-over wakes the publisher thread
-                self._last_zenoh = now
-                blocks, self._zenoh_blocks = self._zenoh_blocks, []
-                joined = blocks[0] if len(blocks) == 1 else SolutionBlock.concat(blocks) if blocks else None
-                d._link.push(joined, s, d.health)
+        if sol is not None:
+            self._blocks.append(sol)
+        joined = None
+        batch = now - self._last_batch >= BATCH_S or d.stop.is_set()
+        if batch:
+            # one batch per 20 ms, not per sample: a row at a time cost the loop 0.14 ms a sample (CSV),
+            # each hand-over wakes the zenoh publisher thread
+            self._last_batch = now
+            joined = self._take_blocks()
+        self._write_solution(joined, now)
+        if d._link and batch:
+            d._link.push(joined, s, d.health)
         if now - self.last_status >= self.cfg.log.status_interval_s:
             self.last_status = now
             ok, bad = d._nmea_counts(self.decoder, self.source)
@@ -517,6 +503,40 @@ class _Loop:
         if now - self.last_health >= HEALTH_LOG_INTERVAL_S or d.stop.is_set():
             self.last_health = now
             d._log_health(self.source, self.publisher)
+
+    def _take_blocks(self) -> SolutionBlock | None:
+        blocks, self._blocks = self._blocks, []
+        return blocks[0] if len(blocks) == 1 else SolutionBlock.concat(blocks) if blocks else None
+
+    def _write_solution(self, joined: SolutionBlock | None, now: float) -> None:
+        """The batch and the smoother's lagged estimates to their CSVs; flushed every FLUSH_INTERVAL_S."""
+        delayed = self.proc.gnss.take_delayed() if self.proc.gnss is not None else []
+        if not self.writer or (joined is None and not delayed and now - self.last_flush < FLUSH_INTERVAL_S):
+            return
+        try:
+            if joined is not None:
+                self.writer.write(joined)
+            if delayed:
+                if self.delayed_writer is None:
+                    self.delayed_writer = DelayedWriter(delayed_path(self.writer.path))
+                self.delayed_writer.write(delayed)
+            if now - self.last_flush >= FLUSH_INTERVAL_S:
+                self.last_flush = now
+                self.writer.flush()
+                if self.delayed_writer is not None:
+                    self.delayed_writer.flush()
+        except OSError as e:
+            if not self._write_failed:
+                log.error("solution log %s: %s; navigating on without it", self.writer.path, e)
+            self._write_failed = True
+
+    def close_batch(self) -> None:
+        """At the end of run(): the blocks solved since the last batch go to the CSV (and zenoh)."""
+        joined = self._take_blocks()
+        if joined is not None:
+            self._write_solution(joined, time.monotonic())
+            if self.d._link and self.proc.snapshot is not None:
+                self.d._link.push(joined, self.proc.snapshot, self.d.health)
 
     def _pace(self, s: Snapshot) -> bool:
         """Sleep until the wall clock catches up with the simulator; True when the duration is reached."""
