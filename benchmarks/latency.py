@@ -119,7 +119,8 @@ def start_stall_probes(tmp: Path) -> list[tuple[subprocess.Popen, Path]]:
     :data:`STALL_LIMIT_S` means its CPU ran nothing of ours then: the hypervisor took the
     virtual CPU (steal), or the kernel itself held it. An output gap that such stalls
     account for is the machine's, not the daemon's (:func:`output_gaps`). Without the
-    permission for SCHED_FIFO the probes are not started and no gap is attributed to them.
+    permission for SCHED_FIFO a probe exits at once, saves nothing, and no gap is
+    attributed to the machine (``machine_stalls.probed`` false).
     """
     cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     probes = []

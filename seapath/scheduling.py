@@ -82,7 +82,7 @@ class RealtimeThreads:
             self._cpus.append((tid, before))
             self.pinned.append(name)
         if self.pinned:
-            log.info("CPU %d for %s", self.cpu, ", ".join(name for name, _ in threads))
+            log.info("CPU %d for %s", self.cpu, ", ".join(self.pinned))
 
     def restore(self) -> None:
         """Back to the policies and CPUs they had (the calling thread may go on with other work, as in tests)."""
