@@ -160,6 +160,7 @@ def free_port(kind: int) -> int:
 
 
 VESSEL_REALTIME_PRIORITY = 20    # [scheduling] realtime_priority of config/examples/vessel.toml
+VESSEL_CPU_WAKE_LATENCY_US = 0   # [scheduling] cpu_wake_latency_us of config/examples/vessel.toml
 
 
 def vessel_realtime_cpu() -> int:
@@ -169,7 +170,7 @@ def vessel_realtime_cpu() -> int:
 
 
 def service_config(tmp: Path, imu_port: int, nmea_port: int, out_port: int, zenoh_port: int, scenario: str,
-                   zenoh: bool = True, smoother: bool = True, realtime: bool = True):
+                   zenoh: bool = True, smoother: bool = True, realtime: bool = True, wake_poll: bool = True):
     from seapath import config
     from seapath.sim.scenarios import get_scenario
     scn = get_scenario(scenario)
@@ -187,7 +188,8 @@ def service_config(tmp: Path, imu_port: int, nmea_port: int, out_port: int, zeno
         "zenoh": {"enabled": zenoh, "listen_port": zenoh_port},
         "smoother": {"enabled": smoother},
         "scheduling": {"realtime_priority": VESSEL_REALTIME_PRIORITY if realtime else 0,
-                       "realtime_cpu": vessel_realtime_cpu() if realtime else -1},
+                       "realtime_cpu": vessel_realtime_cpu() if realtime else -1,
+                       "cpu_wake_latency_us": VESSEL_CPU_WAKE_LATENCY_US if wake_poll else -1},
         "log": {"directory": str(tmp / "logs"), "status_interval_s": 3600.0},
     })
 
@@ -292,7 +294,7 @@ def late_steps(rows: np.ndarray, limit_s: float = 1e-3) -> dict:
 
 
 def run(duration_s: float, scenario: str = "transit", zenoh: bool = True, smoother: bool = True,
-        realtime: bool = True) -> dict:
+        realtime: bool = True, wake_poll: bool = True) -> dict:
     import tempfile
     from seapath.daemon import Daemon
     tmp = Path(tempfile.mkdtemp(prefix="seapath-latency-"))
@@ -301,7 +303,8 @@ def run(duration_s: float, scenario: str = "transit", zenoh: bool = True, smooth
     # the bridge's receiver runs in its own process, as it would on the ship's network
     sink = subprocess.Popen([sys.executable, "-c", SINK, str(out_port)], preexec_fn=other_machine,
                             stdout=subprocess.PIPE, text=True)
-    cfg = service_config(tmp, imu_port, nmea_port, out_port, zenoh_port, scenario, zenoh, smoother, realtime)
+    cfg = service_config(tmp, imu_port, nmea_port, out_port, zenoh_port, scenario, zenoh, smoother, realtime,
+                         wake_poll)
     daemon = Daemon(cfg, stdout=io.StringIO(), stderr=io.StringIO())     # stopped after the emitter
     daemon.probe = StepProbe()
     thread = threading.Thread(target=daemon.run, name="daemon")
@@ -342,7 +345,10 @@ def run(duration_s: float, scenario: str = "transit", zenoh: bool = True, smooth
     summary["from_send"] = from_send(daemon.probe.rows(), sent)
     rt = daemon.realtime
     summary["realtime"] = {"priority": cfg.scheduling.realtime_priority, "cpu": cfg.scheduling.realtime_cpu,
-                           "threads": sorted(rt.threads) if rt else [], "refused": rt.refused if rt else ""}
+                           "threads": sorted(rt.threads) if rt else [], "refused": rt.refused if rt else "",
+                           "cpu_wake_latency_us": cfg.scheduling.cpu_wake_latency_us,
+                           "wake_latency_held": bool(daemon.wake and daemon.wake.granted),
+                           "wake_latency_refused": daemon.wake.refused if daemon.wake else ""}
     summary["steal_s"] = steal
     smoother = daemon.health.get("states", {})
     zen = daemon.health.get("zenoh", {})
@@ -367,11 +373,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-smoother", action="store_true", help="diagnostic: smoother off (the target is with it)")
     p.add_argument("--no-realtime", action="store_true", help="diagnostic: [scheduling] realtime_priority 0 and "
                    f"realtime_cpu -1 (the vessel example, and this benchmark, use {VESSEL_REALTIME_PRIORITY} and 1)")
+    p.add_argument("--no-wake-poll", action="store_true", help="diagnostic: [scheduling] cpu_wake_latency_us -1 "
+                   f"(the vessel example, and this benchmark, use {VESSEL_CPU_WAKE_LATENCY_US}: idle CPUs poll)")
     args = p.parse_args(argv)
     if args.quick:
         args.duration = 30.0
     res = run(args.duration, args.scenario, zenoh=not args.no_zenoh, smoother=not args.no_smoother,
-              realtime=not args.no_realtime)
+              realtime=not args.no_realtime, wake_poll=not args.no_wake_poll)
     rows = [("latency p50 [ms]", res["latency_ms_p50"], "-"), ("latency p99 [ms]", res["latency_ms_p99"], "<= 1"),
             ("latency max [ms]", res["latency_ms_max"], "-"), ("steps over 1 ms", res["latency_over_1ms"], "-"),
             ("output gap p50 [ms]", res["gap_ms_p50"], "5"), ("output gap max [ms]", res["gap_ms_max"], "<= 20"),
@@ -408,7 +416,10 @@ def main(argv: list[str] | None = None) -> int:
               f"{fs['send_to_stamp_ms_p50']:.3f}/{fs['send_to_stamp_ms_p99']:.3f} ms)")
     r = res["realtime"]
     print(f"real-time scheduling: priority {r['priority']} on CPU {r['cpu']}, threads {r['threads']}"
-          + (f", refused: {r['refused']}" if r["refused"] else "") + f"; hypervisor steal {res['steal_s']:.2f} s")
+          + (f", refused: {r['refused']}" if r["refused"] else "")
+          + f"; CPU wake-up latency limit {r['cpu_wake_latency_us']} us"
+          + (" held" if r["wake_latency_held"] else f" not held {r['wake_latency_refused']}".rstrip())
+          + f"; hypervisor steal {res['steal_s']:.2f} s")
     print(f"wrote {args.out}")
     return 0
 

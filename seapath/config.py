@@ -253,6 +253,12 @@ class SchedulingSection:
     realtime_cpu: int = _key(-1, -1, 4095, doc="the CPU that the loop and the IMU reader run on, and the "
                              "smoother process not (on two cores: the other one); -1: any CPU, as the "
                              "kernel chooses")
+    cpu_wake_latency_us: int = _key(-1, -1, 100_000, doc="limit on the CPUs' wake-up latency held through "
+                                    "/dev/cpu_dma_latency while the daemon runs (PM QoS; the kernel drops it "
+                                    "when the process ends, kill -9 included); 0: idle CPUs poll instead of "
+                                    "halting, so each sample finds a warm CPU, at the cost of cores that spin; "
+                                    "-1: the kernel's idle states. Needs write access to the device (root or a "
+                                    "udev rule, docs/INSTALL.md); refused: logged once, the daemon runs on")
 
 
 @dataclass(frozen=True)

@@ -54,7 +54,7 @@ from .io.nmea_in import NmeaDecoder, NmeaGnssAssembler
 from .outputs import Publisher, check_section
 from .processor import Processor, Snapshot, SolutionBlock
 from .recording import NavStepper, build_health, gnss_inputs, input_specs
-from .scheduling import RealtimeThreads
+from .scheduling import RealtimeThreads, WakeLatency
 from .solution import DelayedWriter, SolutionWriter, delayed_path
 from .sources import LiveSource, SimulatorSource, SourceBlock
 from .zenoh_link import ZenohLink
@@ -208,6 +208,7 @@ class Daemon:
         self.reopen = threading.Event()             # set by SIGHUP; the loop reopens the log files
         self._link: ZenohLink | None = None         # [zenoh]: publications, queryables, liveliness
         self.realtime: RealtimeThreads | None = None  # [scheduling]: the threads given SCHED_FIFO, during run()
+        self.wake: WakeLatency | None = None          # [scheduling] cpu_wake_latency_us, held during run()
         self._activity: dict[str, tuple[int, int]] = {}
         self._proc: Processor | None = None
         self._feed: health_mod.PipelineFeed | None = None
@@ -266,9 +267,12 @@ class Daemon:
             imu = source.readers[source.pipeline.imu_index]
             rt.apply([("loop", 0)] + ([(f"input {imu.name}", imu.native_id)] if imu.native_id else []))
         self.realtime = rt
+        self.wake = WakeLatency(cfg.scheduling.cpu_wake_latency_us)
+        self.wake.hold()
         try:
             loop.run()
         finally:
+            self.wake.release()
             rt.restore()
             loop.close_batch()
             self.snapshot = proc.snapshot
@@ -332,6 +336,8 @@ class Daemon:
             self.health["latency"] = self.latency.summary()
         if self.realtime is not None and (self.realtime.priority > 0 or self.realtime.cpu >= 0):
             self.health["scheduling"] = self.realtime.report()
+        if self.wake is not None and self.wake.limit_us >= 0:
+            self.health.setdefault("scheduling", {}).update(self.wake.report())
         if self._link:
             self.health["zenoh"] = self._link.health()
         if self._proc is not None and self._proc.gnss is not None:

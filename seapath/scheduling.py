@@ -16,11 +16,21 @@ each second by default) keeps a runaway loop from locking up a core.
 A refused request (no CAP_SYS_NICE, RLIMIT_RTPRIO too low, not Linux) is logged
 once and the daemon runs on at normal priority: latency is a quality of the
 service, never a reason to stop navigating.
+
+``[scheduling] cpu_wake_latency_us`` (:class:`WakeLatency`) is the other half.
+Between two samples the CPUs idle for about 5 ms; a halted CPU (on a virtual
+machine: a vCPU the host has given to somebody else) wakes slowly and with cold
+caches, and the whole path then takes longer. The limit is held through the
+kernel's PM QoS interface ``/dev/cpu_dma_latency`` for as long as the file is
+open: 0 lets the idle CPUs only poll. The kernel drops the request when the
+process ends, however it ends (kill -9 included), so a crashed daemon leaves no
+spinning CPUs behind.
 """
 from __future__ import annotations
 
 import logging
 import os
+import struct
 from typing import Iterable
 
 log = logging.getLogger(__name__)
@@ -105,3 +115,56 @@ class RealtimeThreads:
                         "latency may suffer (grant CAP_SYS_NICE or LimitRTPRIO, docs/INSTALL.md)",
                         self.priority, why)
         self.refused = why
+
+
+PM_QOS_DEVICE = "/dev/cpu_dma_latency"
+
+
+class WakeLatency:
+    """Holds a PM QoS limit on the CPUs' wake-up latency [us] while open (``limit_us`` < 0: none asked)."""
+
+    def __init__(self, limit_us: int, device: str = PM_QOS_DEVICE) -> None:
+        self.limit_us, self.device = limit_us, device
+        self._fd: int | None = None
+        self.granted = False               # the kernel took the limit (kept after release)
+        self.refused = ""
+
+    @property
+    def held(self) -> bool:
+        return self._fd is not None
+
+    def hold(self) -> bool:
+        """Open the device and write the limit (a 32-bit integer); True when the kernel took it."""
+        if self.limit_us < 0 or self._fd is not None:
+            return self._fd is not None
+        try:
+            fd = os.open(self.device, os.O_WRONLY | getattr(os, "O_CLOEXEC", 0))
+        except OSError as e:
+            return self._refuse(str(e))
+        try:
+            os.write(fd, struct.pack("=i", self.limit_us))
+        except OSError as e:
+            os.close(fd)
+            return self._refuse(str(e))
+        self._fd, self.granted = fd, True
+        log.info("CPU wake-up latency held at %d us (%s)%s", self.limit_us, self.device,
+                 ": idle CPUs poll" if self.limit_us == 0 else "")
+        return True
+
+    def release(self) -> None:
+        """Close the device: the kernel's default idle states again."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+    def report(self) -> dict:
+        return {"cpu_wake_latency_us": self.limit_us, "held": self.held, "granted": self.granted,
+                "refused": self.refused}
+
+    def _refuse(self, why: str) -> bool:
+        if not self.refused:
+            log.warning("[scheduling] cpu_wake_latency_us %d refused (%s); the CPUs idle as the kernel "
+                        "chooses, latency may suffer (write access to %s, docs/INSTALL.md)",
+                        self.limit_us, why, self.device)
+        self.refused = why
+        return False

@@ -106,7 +106,8 @@ def test_daemon_runs_its_loop_and_imu_reader_fifo(tmp_path: Path):
                    "port": free_udp_port()}],
         "output": [{"kind": "udp", "address": "127.0.0.1", "port": free_udp_port(), "telegrams": ["PSXN20"]}],
         "smoother": {"enabled": False}, "zenoh": {"enabled": False},
-        "scheduling": {"realtime_priority": 3, "realtime_cpu": max(os.sched_getaffinity(0))},
+        "scheduling": {"realtime_priority": 3, "realtime_cpu": max(os.sched_getaffinity(0)),
+                       "cpu_wake_latency_us": 0},
         "log": {"directory": str(tmp_path / "logs")},
     })
     daemon = Daemon(cfg, stdout=io.StringIO(), stderr=io.StringIO())
@@ -133,10 +134,13 @@ def test_daemon_runs_its_loop_and_imu_reader_fifo(tmp_path: Path):
         assert os.sched_getaffinity(thread.native_id) == cpu and os.sched_getaffinity(reader.native_id) == cpu
         report = rt.report()
         assert report["threads"] == ["input imu", "loop"] and report["pinned"] == ["input imu", "loop"] and not report["refused"]
+        if _pm_qos() is not None:
+            assert daemon.wake is not None and daemon.wake.held and _pm_qos() == 0
     finally:
         daemon.stop.set()
         thread.join(timeout=10)
     assert not thread.is_alive()
+    assert daemon.wake is not None and not daemon.wake.held              # given back at the stop
 
 
 def test_config_range():
@@ -184,3 +188,68 @@ def test_a_cpu_we_may_not_use_is_a_config_error():
     with pytest.raises(config.ConfigError, match=r"\[scheduling\] realtime_cpu: expected one of the CPUs"):
         check_runtime(cfg)
     assert config.smoother_cpus(config.Config()) is None
+
+
+# ---------------------------------------------------------------- [scheduling] cpu_wake_latency_us
+
+def _pm_qos() -> int | None:
+    """The kernel's current CPU latency limit [us], or None where the device cannot be read and written."""
+    from seapath.scheduling import PM_QOS_DEVICE
+    if not os.access(PM_QOS_DEVICE, os.R_OK | os.W_OK):
+        return None
+    fd = os.open(PM_QOS_DEVICE, os.O_RDONLY)
+    try:
+        return int.from_bytes(os.read(fd, 4), "little", signed=True)
+    finally:
+        os.close(fd)
+
+
+def test_wake_latency_is_held_while_open_and_given_back(caplog):
+    from seapath.scheduling import WakeLatency
+    before = _pm_qos()
+    wake = WakeLatency(0)
+    with caplog.at_level(logging.INFO, logger="seapath.scheduling"):
+        ok = wake.hold()
+    if before is None:
+        assert not ok and wake.refused and "refused" in caplog.text and not wake.held
+        return
+    try:
+        assert ok and wake.held and wake.granted and _pm_qos() == 0
+        assert "idle CPUs poll" in caplog.text
+    finally:
+        wake.release()
+    assert not wake.held and wake.granted and _pm_qos() == before
+
+
+def test_wake_latency_goes_with_a_killed_process():
+    """kill -9 of the daemon leaves no CPUs spinning: the kernel drops the request with the file."""
+    import signal
+    import subprocess
+    import sys
+    before = _pm_qos()
+    if before is None or before == 0:
+        pytest.skip("needs /dev/cpu_dma_latency, with no other holder of 0")
+    child = subprocess.Popen([sys.executable, "-c", "import sys, time\nfrom seapath.scheduling import WakeLatency\n"
+                              "w = WakeLatency(0)\nprint(w.hold(), flush=True)\ntime.sleep(60)"],
+                             stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().strip() == "True"
+        assert _pm_qos() == 0
+    finally:
+        child.send_signal(signal.SIGKILL)
+        child.wait(10)
+    deadline = time.monotonic() + 5.0
+    while _pm_qos() != before and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert _pm_qos() == before
+
+
+def test_wake_latency_refused_is_logged_and_harmless(tmp_path: Path, caplog):
+    from seapath.scheduling import WakeLatency
+    wake = WakeLatency(0, device=str(tmp_path / "no-such-device"))
+    with caplog.at_level(logging.WARNING, logger="seapath.scheduling"):
+        assert not wake.hold() and not wake.hold()
+    assert caplog.text.count("cpu_wake_latency_us 0 refused") == 1      # once
+    assert wake.report() == {"cpu_wake_latency_us": 0, "held": False, "granted": False, "refused": wake.refused}
+    wake.release()                                                       # nothing to give back
+    assert not WakeLatency(-1).hold() and not WakeLatency(-1).refused    # not asked: nothing done
