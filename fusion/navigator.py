@@ -167,6 +167,7 @@ class PositionTracker:
         self.inertial = InertialIncrements()
         self._ref: tuple[float, Sums] | None = None      # the anchor's epoch and sums (a smoother estimate)
         self._ref_last: tuple[float, Offsets] | None = None   # the latest offsets within the horizon
+        self._radii_at = (math.nan, math.nan, math.nan)    # (lat, R_M, R_N) of the anchor, for the per-epoch path
 
     # ---------------------------------------------------------------- measurements
     def set_state(self, t: float, lat: float, lon: float, h: float, vel_n: Array, sigma_h: float,
@@ -375,7 +376,9 @@ class PositionTracker:
     def _propagate_small(self, t: list[float], offs: list[Offsets] | None) -> NavBlock:
         """:meth:`propagate` after the dead-reckoning switch, epoch by epoch: the same arithmetic on floats."""
         t0, lat0, lon0, h0 = self.anchor  # type: ignore[misc]
-        rm, rn = (float(r) for r in earth.radii(lat0))
+        if self._radii_at[0] != lat0:                         # once per anchor, not per epoch
+            self._radii_at = (lat0, *(float(r) for r in earth.radii(lat0)))
+        _, rm, rn = self._radii_at
         v0, v1, v2 = self.vel_n.tolist()
         vel = (v0, v1, v2) if self.vel_known else (math.nan,) * 3
         sig0 = self.sigma_fix if math.isfinite(self.sigma_fix) else 0.0

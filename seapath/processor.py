@@ -226,6 +226,7 @@ class Processor:
         self._last_rate_b: Array | None = None
         self.defer_motion = False      # the daemon: finish() completes each segment after its telegrams
         self._unfinished: tuple[SolutionBlock, tuple] | None = None
+        self._to_smoother_imu: tuple[Array, Any] | None = None   # the last segment's increments, not yet handed over
         self._exported: list[MotionInputs] | None = None   # export_motion(): the chain runs elsewhere
         self.gnss: GnssAiding | None = None
         if "gnss" in self.aiding and cfg.smoother.enabled and smoother != "off":
@@ -281,8 +282,8 @@ class Processor:
         return out
 
     def finish(self) -> None:
-        """Complete the last segment: the MRU's filter step if one fell due at its last
-        sample, surge/sway, delayed heave, monitoring points.
+        """Complete the last segment: its increments to the smoother, the MRU's filter step
+        if one fell due at its last sample, surge/sway, delayed heave, monitoring points.
 
         With :attr:`defer_motion` (the daemon) a segment's block leaves :meth:`push`
         with what the telegrams need (attitude, heave at the IMU, position) and
@@ -290,6 +291,7 @@ class Processor:
         The numbers do not depend on when it runs: the next segment, a record or
         the end of a replay complete it first.
         """
+        self._hand_imu_to_smoother()        # before the filter step: the smoother reads the MRU as the segment left it
         self.mru.finish_step()
         if self._unfinished is None:
             return
@@ -298,6 +300,13 @@ class Processor:
         block.motion = self.chain.rest(*args)
         for key, value in snapshot_values(block.motion).items():
             setattr(self.snapshot, key, value)
+
+    def _hand_imu_to_smoother(self) -> None:
+        if self._to_smoother_imu is not None:
+            assert self.gnss is not None
+            t, mb = self._to_smoother_imu
+            self._to_smoother_imu = None
+            self.gnss.on_imu(t, mb)
 
     def settle(self, late: bool = True) -> None:
         """Apply the smoother's answer to the last IMU segment (the daemon calls it after writing
@@ -412,7 +421,10 @@ class Processor:
         mag = imu.mag if "magnetic" in self.aiding else None
         mb = self.mru.add_imu_block(imu.t, imu.dtheta, imu.dv, imu.temperature, mag)
         if self.gnss is not None:
-            self.gnss.on_imu(imu.t, mb)
+            # the smoother's copy of the increments: after the telegrams in the daemon (finish())
+            self._to_smoother_imu = (imu.t, mb)
+            if not self.defer_motion:
+                self._hand_imu_to_smoother()
         if imu.t.size:
             self._t_last = float(imu.t[-1])
         self.nav.add_acceleration(imu.t, mb.f_n, mb.a_down)
@@ -425,7 +437,8 @@ class Processor:
         else:
             heave, heave_rate = np.full(n, math.nan), np.full(n, math.nan)
             self._exported.append(MotionInputs(n, mb.a_down, mb.f_n))
-        sig = np.tile(np.sqrt(np.diag(self.mru.attitude_covariance())), (n, 1))
+        sig_now = self.mru.kf.sigma_attitude
+        sig = sig_now[None, :] if n == 1 else np.tile(sig_now, (n, 1))
         status = [LEVELLING if not math.isfinite(r) else s for r, s in zip(mb.roll, mb.status)]
         if n:
             self._last_rate_b = mb.rate_b[-1]
