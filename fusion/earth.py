@@ -6,6 +6,8 @@ Rates are in the navigation frame ``n`` (NED). See :mod:`seapath.fusion`.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -112,3 +114,44 @@ def ned_to_lla(p_n: ArrayLike, ref: tuple[float, float, float]) -> tuple[Array, 
     r0 = lla_to_ecef(*ref)
     r = r0 + np.asarray(p_n, dtype=float) @ C_ne(ref[0], ref[1])
     return ecef_to_lla(r)
+
+
+# ---------------------------------------------------------------- one point, on floats
+# The functions above on one point, operation for operation, for the smoother's every state
+# (numpy's many small calls on 0-d arrays cost more than the arithmetic). ``math``'s sin, cos,
+# sqrt and pow give numpy's bits; numpy's SIMD ``arctan2`` and ``hypot`` differ from libm's in
+# the last bit, so those two stay numpy's (pinned in tests/test_smoother_speed_terms.py).
+
+def lla_to_ecef_point(lat: float, lon: float, h: float) -> tuple[float, float, float]:
+    """:func:`lla_to_ecef` of one point [m]: the same operations on floats."""
+    rn = A / math.sqrt(1.0 - E2 * math.sin(lat) ** 2)
+    cl, sl = math.cos(lat), math.sin(lat)
+    return (rn + h) * cl * math.cos(lon), (rn + h) * cl * math.sin(lon), (rn * (1.0 - E2) + h) * sl
+
+
+def ecef_to_lla_point(x: float, y: float, z: float) -> tuple[float, float, float]:
+    """:func:`ecef_to_lla` of one point (lat, lon, h): the same iteration on floats."""
+    atan2 = np.arctan2                              # numpy's: its bits, not libm's
+    lon = float(atan2(y, x))
+    p = float(np.hypot(x, y))
+    lat = float(atan2(z, p * (1.0 - E2)))
+    for _ in range(6):
+        rn = A / math.sqrt(1.0 - E2 * math.sin(lat) ** 2)
+        h = p / math.cos(lat) - rn
+        lat = float(atan2(z, p * (1.0 - E2 * rn / (rn + h))))
+    rn = A / math.sqrt(1.0 - E2 * math.sin(lat) ** 2)
+    return lat, lon, p / math.cos(lat) - rn
+
+
+def C_ne_point(lat: float, lon: float) -> Array:
+    """:func:`C_ne`: the DCM mapping ECEF vectors to NED at (lat, lon), from floats."""
+    sl, cl = math.sin(lat), math.cos(lat)
+    so, co = math.sin(lon), math.cos(lon)
+    return np.array([[-sl * co, -sl * so, cl], [-so, co, 0.0], [-cl * co, -cl * so, -sl]])
+
+
+def gravity_point(lat: float, h: float) -> float:
+    """:func:`gravity` [m/s^2] at one point: the same operations on floats."""
+    s2 = math.sin(lat) ** 2
+    g0 = G_EQUATOR * (1.0 + _K_SOMIGLIANA * s2) / math.sqrt(1.0 - E2 * s2)
+    return g0 * (1.0 - 2.0 / A * (1.0 + F + _M - 2.0 * F * s2) * h + 3.0 / A**2 * (h * h))   # numpy: h**2 = h * h

@@ -31,7 +31,8 @@ Array = NDArray[np.float64]
 
 
 def _skew(v: Array) -> Array:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    x, y, z = np.asarray(v, dtype=float).tolist()
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
 def velocity_error(R: Array, v: Array, u_b: Array, z: Array, rows: int = 3) -> tuple[Array, Array, Array]:
@@ -40,38 +41,44 @@ def velocity_error(R: Array, v: Array, u_b: Array, z: Array, rows: int = 3) -> t
     ``rows = 2`` uses the horizontal components only (course and speed over ground
     from RMC/VTG carry no vertical velocity).
     """
+    e, H_pose = _velocity_terms(R, v, u_b, _skew(u_b), z, rows)
+    return e, H_pose, np.eye(3)[:rows]
+
+
+def _velocity_terms(R: Array, v: Array, u_b: Array, u_x: Array, z: Array, rows: int) -> tuple[Array, Array]:
+    """Error and pose Jacobian of :func:`velocity_error`, with ``u_x = [u_b x]`` made once per factor."""
     e = (v + R @ u_b - z[:3])[:rows]
     H_pose = np.zeros((rows, 6))
-    H_pose[:, :3] = (-R @ _skew(u_b))[:rows]
-    return e, H_pose, np.eye(3)[:rows]
+    H_pose[:, :3] = (-R @ u_x)[:rows]
+    return e, H_pose
 
 
 def heading_error(R: Array, psi: float) -> tuple[Array, Array]:
     """Error (1,) and Jacobian (1x6) of the heading factor."""
-    x, y = R[0, 0], R[1, 0]
+    (x, r01, r02), (y, r11, r12) = R[:2].tolist()
     e = math.atan2(y, x) - psi
     e = (e + math.pi) % (2.0 * math.pi) - math.pi
     d = x * x + y * y
     H = np.zeros((1, 6))
-    H[0, 1] = (y * R[0, 2] - x * R[1, 2]) / d
-    H[0, 2] = (x * R[1, 1] - y * R[0, 1]) / d
+    H[0, 1] = (y * r02 - x * r12) / d
+    H[0, 2] = (x * r11 - y * r01) / d
     return np.array([e]), H
 
 
 def velocity_factor(x_key: int, v_key: int, z_vel_n: Array, u_b: Array,
                     model: gtsam.noiseModel.Base) -> gtsam.CustomFactor:
     """GNSS velocity of the antenna: ``v + R (w x L) = z`` (model dimension 3, or 2 for horizontal)."""
-    z = np.asarray(z_vel_n, dtype=float).copy()
-    u = np.asarray(u_b, dtype=float).copy()
+    z = np.array(z_vel_n, dtype=float)                # copies
+    u = np.array(u_b, dtype=float)
     rows = model.dim()
+    u_x, H_vel = _skew(u), np.eye(3)[:rows]           # fixed per factor: only the state changes
 
     def err(this: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> Array:
         R = values.atPose3(x_key).rotation().matrix()
-        v = values.atVector(v_key)
-        e, Hp, Hv = velocity_error(R, v, u, z, rows)
+        e, Hp = _velocity_terms(R, values.atVector(v_key), u, u_x, z, rows)
         if H is not None:
             H[0] = Hp
-            H[1] = Hv
+            H[1] = H_vel
         return e
 
     return gtsam.CustomFactor(model, [x_key, v_key], err)

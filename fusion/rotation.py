@@ -6,6 +6,8 @@ and return numpy arrays; ``*_many`` variants work on arrays of shape (N, ...).
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -167,3 +169,51 @@ def euler_rates_to_body_rate(roll: ArrayLike, pitch: ArrayLike, droll: ArrayLike
     q = dpitch * cr + dheading * sr * cp
     r = -dpitch * sr + dheading * cr * cp
     return np.stack(np.broadcast_arrays(p, q, r), axis=-1)
+
+
+# ---------------------------------------------------------------- one rotation, on floats
+# For the GNSS aiding's every estimate: the functions above, operation for operation (the same bits).
+
+def euler_to_dcm_point(roll: float, pitch: float, heading: float) -> Array:
+    """:func:`euler_to_dcm` of one attitude: the same products, on floats (the same bits)."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    ch, sh = math.cos(heading), math.sin(heading)
+    return np.array([[ch * cp, ch * sp * sr - sh * cr, ch * sp * cr + sh * sr],
+                     [sh * cp, sh * sp * sr + ch * cr, sh * sp * cr - ch * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+def _unit_quat(q: list[float]) -> list[float]:
+    """:func:`quat_normalize` on floats."""
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    q = [x / n for x in q]
+    return [-x for x in q] if q[0] < 0.0 else q
+
+
+def rotvec_of_dcm_point(C: Array) -> Array:
+    """``quat_to_rotvec(dcm_to_quat(C))`` on floats (the same operations, so the
+    same bits; numpy's ``arctan2``, whose SIMD version differs from libm's in the last bit)."""
+    m = C.tolist()
+    (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = m
+    if not all(math.isfinite(x) for row in m for x in row):
+        return quat_to_rotvec(dcm_to_quat(C))
+    tr = c00 + c11 + c22
+    cands = [tr, c00, c11, c22]
+    i = cands.index(max(cands))                     # Shepperd: the largest of the four
+    if i == 0:
+        w = 0.5 * math.sqrt(1.0 + tr)
+        q = [w, (c21 - c12) / (4 * w), (c02 - c20) / (4 * w), (c10 - c01) / (4 * w)]
+    elif i == 1:
+        x = 0.5 * math.sqrt(1.0 + 2 * c00 - tr)
+        q = [(c21 - c12) / (4 * x), x, (c01 + c10) / (4 * x), (c02 + c20) / (4 * x)]
+    elif i == 2:
+        y = 0.5 * math.sqrt(1.0 + 2 * c11 - tr)
+        q = [(c02 - c20) / (4 * y), (c01 + c10) / (4 * y), y, (c12 + c21) / (4 * y)]
+    else:
+        z = 0.5 * math.sqrt(1.0 + 2 * c22 - tr)
+        q = [(c10 - c01) / (4 * z), (c02 + c20) / (4 * z), (c12 + c21) / (4 * z), z]
+    w, x, y, z = _unit_quat(_unit_quat(q))          # dcm_to_quat normalises, quat_to_rotvec again
+    s = math.sqrt(x * x + y * y + z * z)
+    k = 2.0 if s < 1e-12 else 2.0 * float(np.arctan2(s, w)) / s
+    return np.array([k * x, k * y, k * z])

@@ -43,13 +43,15 @@ from numpy.typing import NDArray
 
 from . import earth
 from .gnss_factors import heading_factor, velocity_factor
-from .smoother_terms import RateHistory, first_true, lever_velocity_b, rotation_compensated
+from .earth import C_ne_point, ecef_to_lla_point, gravity_point, lla_to_ecef_point
+from .smoother_terms import RateHistory, first_true, lever_velocity_b, line_at_zero, rotation_compensated
 from .types import GnssFix, GnssVelocity, Heading
 
 Array = NDArray[np.float64]
 DEG = math.pi / 180.0
 UPDATE_TIMES_KEPT = 20000      # update durations kept for the percentiles (a day at 5 Hz would be 432 000)
 RATES_KEPT = 400               # IMU rates kept for the lever-arm rate fit (2 s at 200 Hz)
+MODELS_KEPT = 256              # robust noise models kept for reuse (sigmas repeat: defaults, floors)
 
 
 @dataclass(frozen=True)
@@ -108,6 +110,11 @@ class SmootherEstimate:
     gnss_age_s: float = 0.0     # time since the last accepted fix: > 0 while coasting through an outage
 
 
+def _nis(innov: list[float], sig: list[float], s2_pred: float) -> float:
+    """Normalised innovation squared, ``sum(innov^2 / (sig^2 + s_pred^2))`` in that order, on floats."""
+    return sum([e * e / (s * s + s2_pred) for e, s in zip(innov, sig)])
+
+
 @dataclass
 class _Epoch:
     t: float
@@ -155,6 +162,7 @@ class GnssSmoother:
         self._accel_cov = np.eye(3) * c.accel_noise_mps_sqrt_s**2
         self._integration_cov = np.eye(3) * c.integration_sigma**2
         self._huber = gtsam.noiseModel.mEstimator.Huber.Create(c.huber_k)
+        self._models: dict[tuple[float, ...], gtsam.noiseModel.Base] = {}     # see _robust
         self._r0_e = np.zeros(3)                     # the origin in ECEF, and C_ne there (set with it)
         self._C_ne0 = np.eye(3)
 
@@ -177,8 +185,7 @@ class GnssSmoother:
         return self.k >= 0
 
     def _params(self, lat: float, lon: float, h: float) -> gtsam.PreintegrationParams:
-        C = self._C_n0_n(lat, lon)
-        g_n0 = C @ np.array([0.0, 0.0, float(earth.gravity(lat, h))])
+        g_n0 = self._C_n0_n(lat, lon)[:, 2] * gravity_point(lat, h)      # C_n0,n (0, 0, g)
         p = gtsam.PreintegrationParams(g_n0)
         p.setGyroscopeCovariance(self._gyro_cov)
         p.setAccelerometerCovariance(self._accel_cov)
@@ -193,16 +200,15 @@ class GnssSmoother:
         self._C_ne0 = earth.C_ne(lat, lon)
 
     def _C_n0_n(self, lat: float, lon: float) -> Array:
-        return self._C_ne0 @ earth.C_ne(lat, lon).T
+        return self._C_ne0 @ C_ne_point(lat, lon).T
 
     def _to_n0(self, lat: float, lon: float, h: float) -> Array:
         """``earth.lla_to_ned`` about the origin (its ECEF position and ``C_ne`` kept)."""
-        return (earth.lla_to_ecef(lat, lon, h) - self._r0_e) @ self._C_ne0.T
+        return (np.array(lla_to_ecef_point(lat, lon, h)) - self._r0_e) @ self._C_ne0.T
 
     def _to_lla(self, p_n0: Array) -> tuple[float, float, float]:
         """``earth.ned_to_lla`` about the origin (its ECEF position and ``C_ne`` kept)."""
-        lat, lon, h = earth.ecef_to_lla(self._r0_e + np.asarray(p_n0, dtype=float) @ self._C_ne0)
-        return float(lat), float(lon), float(h)
+        return ecef_to_lla_point(*(self._r0_e + np.asarray(p_n0, dtype=float) @ self._C_ne0).tolist())
 
     # ------------------------------------------------------------------ inputs
     def add_imu(self, t: Array, dtheta_b: Array, dv_b: Array) -> list[SmootherEstimate]:
@@ -247,12 +253,16 @@ class GnssSmoother:
         if self.pim is None:
             return
         dt = dts[i:k]
-        used = np.flatnonzero((0.0 < dt) & (dt < 1.0)) + i
-        w_u, f_u, dt_u = w_all[used], f_all[used], dts[used]
+        ok = (0.0 < dt) & (dt < 1.0)
+        if ok.all():                                # views: the same rows as by index
+            w_u, f_u, dt_u, t_u = w_all[i:k], f_all[i:k], dt, t[i:k]
+        else:
+            used = np.flatnonzero(ok) + i
+            w_u, f_u, dt_u, t_u = w_all[used], f_all[used], dts[used], t[used]
         integrate = self.pim.integrateMeasurement
         for f, w, d in zip(f_u, w_u, dt_u.tolist()):
             integrate(f, w, d)
-        self._rates.add(t[used] - 0.5 * dt_u, w_u)
+        self._rates.add(t_u - 0.5 * dt_u, w_u)
 
     def _rate_at(self, t: float) -> Array:
         """Bias-corrected body rate at ``t`` for the lever-arm velocity ``w x L`` [rad/s] (3,).
@@ -268,13 +278,11 @@ class GnssSmoother:
         t_min = t - self.cfg.lever_rate_window_s
         h = self._rates
         inside = (t_min < h.t) & (h.t <= t)
-        tm, rates = (h.t[inside], h.w[inside]) if inside.any() else (h.t[-1:], h.w[-1:])
+        tm, rates = (h.t[inside], h.w[inside]) if np.count_nonzero(inside) else (h.t[-1:], h.w[-1:])
         if tm.size < 3:
             w = rates[-1] if tm.size else np.zeros(3)
         else:
-            A = np.ones((tm.size, 2))                   # columns 1 and tau
-            np.subtract(tm, t, out=A[:, 1])
-            w = np.linalg.lstsq(A, rates, rcond=None)[0][0]
+            w = line_at_zero(tm - t, rates)
         return w - self.bias.gyroscope()
 
     def _epoch(self, t: float) -> _Epoch:
@@ -289,7 +297,7 @@ class GnssSmoother:
             self._epoch(fix.t).fix = fix
 
     def add_velocity(self, v: GnssVelocity) -> None:
-        if np.all(np.isfinite(v.vel_n[:2])):
+        if math.isfinite(v.vel_n[0]) and math.isfinite(v.vel_n[1]):
             self._epoch(v.t).vel = v
 
     def add_tilt(self, t: float, C_nb: Array, sigma_rad: float) -> None:
@@ -364,13 +372,15 @@ class GnssSmoother:
         graph.add(gtsam.BetweenFactorConstantBias(B(i), B(j), gtsam.imuBias.ConstantBias(),
                                                   gtsam.noiseModel.Diagonal.Sigmas(math.sqrt(dt_ij) * self._bias_rw)))
         pred = self.pim.predict(self.nav, self.bias)
-        values.insert(X(j), pred.pose())
+        pose_j = pred.pose()
+        # by keyword, pybind's search of insert's 46 overloads is shorter (the bias is the 44th: 24 -> 13 us)
+        values.insert(X(j), pose3=pose_j)
         values.insert(V(j), pred.velocity())
-        values.insert(B(j), self.bias)
-        R = pred.pose().rotation().matrix()
+        values.insert(B(j), constant_bias=self.bias)
+        R = pose_j.rotation().matrix()
         self.w_b = self._rate_at(t_j)
         u_b = lever_velocity_b(self.w_b, R, self._w_ie_n0, self.lever)
-        lat, lon, _ = self._to_lla(pred.pose().translation())
+        lat, lon, _ = self._to_lla(pose_j.translation())
         C_n0_n = self._C_n0_n(lat, lon)                      # once per state: geodetic conversions cost
         self._add_fix_factor(graph, ep, j, pred, R, t_j)
         self._add_velocity_factor(graph, ep, j, pred, R, u_b, t_j, C_n0_n)
@@ -424,9 +434,9 @@ class GnssSmoother:
 
     def _pos_sigma(self, fix: GnssFix) -> Array:
         c = self.cfg
-        s = np.array([fix.sigma_n, fix.sigma_e, fix.sigma_d], dtype=float)
-        s = np.where(np.isfinite(s), s, c.position_sigma_default_m * np.array([1.0, 1.0, 1.5]))
-        return np.maximum(s, c.position_sigma_floor_m)
+        d, floor = c.position_sigma_default_m, c.position_sigma_floor_m
+        return np.array([max(float(s) if math.isfinite(s) else d * k, floor)
+                         for s, k in ((fix.sigma_n, 1.0), (fix.sigma_e, 1.0), (fix.sigma_d, 1.5))])
 
     def _correlation_factor(self, t: float) -> float:
         """Inflation of a fix sigma for time-correlated GNSS position error.
@@ -441,9 +451,16 @@ class GnssSmoother:
         f = 1.0 / min(max(interval, 0.01), self.cfg.position_correlation_s)
         return max(1.0, math.sqrt(2.0 * self.cfg.position_correlation_s * f))
 
-    def _robust(self, sigmas: Array) -> gtsam.noiseModel.Base:
-        base = gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigmas, dtype=float))
-        return gtsam.noiseModel.Robust.Create(self._huber, base)      # one Huber kernel: it has no state
+    def _robust(self, sigmas: Array | list[float]) -> gtsam.noiseModel.Base:
+        """Huber-robust diagonal noise; models are immutable, so the same sigmas share one (cached)."""
+        key = tuple(np.asarray(sigmas, dtype=float).tolist())
+        model = self._models.get(key)
+        if model is None:
+            if len(self._models) >= MODELS_KEPT:
+                self._models.clear()
+            base = gtsam.noiseModel.Diagonal.Sigmas(np.array(key))
+            model = self._models[key] = gtsam.noiseModel.Robust.Create(self._huber, base)   # one Huber: no state
+        return model
 
     def _prediction_sigma_m(self, t: float) -> float:
         """How far the IMU prediction may have wandered since the last accepted fix (gate width)."""
@@ -458,10 +475,9 @@ class GnssSmoother:
         self.counters["fixes"] += 1
         z = self._to_n0(fix.lat, fix.lon, fix.h) - pred.velocity() * (ep.t - t_j)
         sig = self._pos_sigma(fix)
-        innov = z - (pred.pose().translation() + R @ self.lever)
-        s_pred = self._prediction_sigma_m(ep.t)
-        nis = float(np.sum(innov**2 / (sig**2 + s_pred**2)))
-        if nis > self.cfg.gate_sigma**2:
+        innov = (z - (pred.pose().translation() + R @ self.lever)).tolist()
+        s2_pred = self._prediction_sigma_m(ep.t) ** 2
+        if _nis(innov, sig.tolist(), s2_pred) > self.cfg.gate_sigma**2:
             self.counters["fixes_rejected"] += 1
             self.rejected_in_row += 1
             return
@@ -475,13 +491,15 @@ class GnssSmoother:
             return
         v = ep.vel
         self.counters["velocities"] += 1
-        rows = 3 if math.isfinite(v.vel_n[2]) else 2
-        z = C @ np.where(np.isfinite(v.vel_n), v.vel_n, 0.0)
-        sig = np.where(np.isfinite(v.sigma), v.sigma, self.cfg.velocity_sigma_default_mps)
-        sig = np.maximum(sig, self.cfg.velocity_sigma_floor_mps)[:rows]
-        innov = (z - (pred.velocity() + R @ u_b))[:rows]
+        c = self.cfg
+        vel_n = np.asarray(v.vel_n, dtype=float).tolist()
+        rows = 3 if math.isfinite(vel_n[2]) else 2
+        z = C @ np.array([x if math.isfinite(x) else 0.0 for x in vel_n])
+        sig = [max(s if math.isfinite(s) else c.velocity_sigma_default_mps, c.velocity_sigma_floor_mps)
+               for s in np.asarray(v.sigma, dtype=float).tolist()[:rows]]
+        innov = (z - (pred.velocity() + R @ u_b)).tolist()[:rows]
         s_pred = 0.05 + 0.01 * max(0.0, ep.t - self.last_fix_t)
-        if float(np.sum(innov**2 / (sig**2 + s_pred**2))) > self.cfg.gate_sigma**2:
+        if _nis(innov, sig, s_pred**2) > c.gate_sigma**2:
             self.counters["velocities_rejected"] += 1
             return
         graph.add(velocity_factor(X(j), V(j), z, u_b, self._robust(sig)))
@@ -500,7 +518,7 @@ class GnssSmoother:
             if err**2 > self.cfg.gate_sigma**2 * (sig**2 + s_pred**2) and self.counters["states"] > 50:
                 self.counters["headings_rejected"] += 1
                 continue
-            graph.add(heading_factor(X(j), psi, self._robust(np.array([sig]))))
+            graph.add(heading_factor(X(j), psi, self._robust([sig])))
 
     def _add_tilt_factor(self, graph: gtsam.NonlinearFactorGraph, j: int, pred: gtsam.NavState, t_j: float) -> None:
         if self._tilt is None or abs(self._tilt[0] - t_j) > 2.0:
@@ -534,12 +552,13 @@ class GnssSmoother:
         pose = sm.calculateEstimatePose3(X(j))
         vel = sm.calculateEstimateVector(V(j))
         bias = sm.calculateEstimateConstantBias(B(j))
+        rot, p_n0 = pose.rotation(), pose.translation()
         if not lagged:
-            self.nav = gtsam.NavState(pose.rotation(), pose.translation(), vel)
+            self.nav = gtsam.NavState(rot, p_n0, vel)
             self.bias = bias
-        lat, lon, h = self._to_lla(pose.translation())
+        lat, lon, h = self._to_lla(p_n0)
         C_n_n0 = self._C_n0_n(lat, lon).T
-        R = pose.rotation().matrix()
+        R = rot.matrix()
         cov_att = cov_pos = None
         if j % self.cfg.covariance_every == 0:
             try:

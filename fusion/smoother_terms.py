@@ -77,7 +77,26 @@ class RateHistory:
         return int(self.t.size)
 
 
+def line_at_zero(tau: Array, y: Array) -> Array:
+    """The least-squares line through the rows of ``y`` (N, 3) at abscissae ``tau`` (N,), at 0 (3,).
+
+    Centred normal equations: ``d = tau - mean(tau)``, slope ``s = d^T y / d^T d``, value at 0
+    ``mean(y) - s mean(tau)``; ``np.linalg.lstsq`` with columns (1, tau) to rounding, without its
+    set-up (it runs at every state). All ``tau`` equal: the mean.
+    """
+    n = tau.size
+    tau_mean = float(tau.sum()) / n                 # np.mean's sum and division, without its wrapper
+    d = tau - tau_mean
+    dd = float(d @ d)
+    y_mean = y.sum(axis=0) / n
+    if not dd > 0.0:
+        return y_mean
+    return y_mean - (d @ y) * (tau_mean / dd)
+
+
 def first_true(mask: NDArray[np.bool_]) -> int:
     """Index of the first True of ``mask``, or its length."""
-    hits = np.flatnonzero(mask)
-    return int(hits[0]) if hits.size else int(mask.size)
+    if not mask.size:
+        return 0
+    k = int(mask.argmax())                          # the first maximum: the first True, if any
+    return k if mask[k] else int(mask.size)

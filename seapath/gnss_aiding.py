@@ -255,28 +255,31 @@ class _AttitudeHistory:
 
     def __init__(self, keep_s: float = 10.0) -> None:
         self.keep_s = keep_s
-        self.blocks: deque[tuple[Array, Array, Array, Array]] = deque()
+        # (first time, last time, t, roll, pitch, heading) of each block
+        self.blocks: deque[tuple[float, float, Array, Array, Array, Array]] = deque()
         self.corrections: deque[tuple[float, Array]] = deque()
 
     def add(self, t: Array, mb: MruBlock) -> None:
-        self.blocks.append((t, mb.roll, mb.pitch, mb.heading))
-        while self.blocks and self.blocks[-1][0][-1] - self.blocks[0][0][-1] > self.keep_s:
+        t_last = float(t[-1])
+        self.blocks.append((float(t[0]), t_last, t, mb.roll, mb.pitch, mb.heading))
+        while self.blocks and t_last - self.blocks[0][1] > self.keep_s:
             self.blocks.popleft()
-        while self.corrections and t[-1] - self.corrections[0][0] > self.keep_s:
+        while self.corrections and t_last - self.corrections[0][0] > self.keep_s:
             self.corrections.popleft()
 
     def corrected(self, t_applied: float, R: Array) -> None:
         self.corrections.append((t_applied, R))
 
     def at(self, t: float) -> Array | None:
-        for bt, r, p, h in reversed(self.blocks):
-            if bt[0] - 1e-9 <= t <= bt[-1] + 1e-9:
-                i = min(int(np.searchsorted(bt, t - 1e-9)), bt.size - 1)
-                if not math.isfinite(r[i]):
+        for t0, t1, bt, r, p, h in reversed(self.blocks):
+            if t0 - 1e-9 <= t <= t1 + 1e-9:
+                i = min(int(bt.searchsorted(t - 1e-9)), bt.size - 1)
+                roll, pitch, heading, t_i = float(r[i]), float(p[i]), float(h[i]), float(bt[i])
+                if not math.isfinite(roll):
                     return None
-                C = rotation.euler_to_dcm(r[i], p[i], h[i])
+                C = rotation.euler_to_dcm_point(roll, pitch, heading)
                 for t_c, R in self.corrections:
-                    if t_c >= bt[i]:
+                    if t_c >= t_i:
                         C = R @ C
                 return C
         return None
@@ -466,7 +469,7 @@ class GnssAiding:
                 # attitude and biases only while GNSS constrains them: through an outage the
                 # MRU's own gravity erection carries roll and pitch, with the last biases
                 dR = e.C_nb @ C_mru.T
-                eps = rotation.quat_to_rotvec(rotation.dcm_to_quat(dR))
+                eps = rotation.rotvec_of_dcm_point(dR)
                 applied = self.mru.apply_external_attitude(eps, self._cov_att, e.gyro_bias_b, e.accel_bias_b, t_now)
                 if applied is not None:
                     self.history.corrected(t_now, applied)
