@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, Callable, Generic, Sequence, TypeVar
 
 from seapath.io import nmea
@@ -141,6 +142,39 @@ def encode_rows(rows: Sequence[Row], msg: Any) -> list[str]:
     return out
 
 
+def _row_encoder(row: Row) -> Callable[[Any], str]:
+    """One row's wire text by :func:`encode_rows`' rules, the row's constants bound once (a
+    :class:`SignLetter`'s two fields joined by their comma): the 200 Hz telegrams' encoder."""
+    if isinstance(row, Literal):
+        text, attr = row.text, row.with_attr
+        if not attr:
+            return lambda msg: text
+        return lambda msg: text if math.isfinite(getattr(msg, attr)) else ""
+    if isinstance(row, SignLetter):
+        sl = row
+
+        def sign_letter(msg: Any) -> str:
+            wire = getattr(msg, sl.attr) * sl.scale
+            if not math.isfinite(wire):
+                return ","
+            mag = fixed(abs(wire), sl.fmt)
+            return f"{mag},{sl.neg if wire < 0 and float(mag) != 0.0 else sl.pos}"
+        return sign_letter
+    attr = row.attr
+    if row.kind != "num":
+        return lambda msg: _encode_field(row, getattr(msg, attr))
+    scale, fmt = row.scale, row.fmt
+    zero = fmt % 0.0
+
+    def num_field(msg: Any) -> str:           # fixed(value * scale, fmt), inline
+        x = getattr(msg, attr) * scale
+        if not math.isfinite(x):
+            return ""
+        text = fmt % x
+        return zero if float(text) == 0.0 else text
+    return num_field
+
+
 def _decode_field(row: Field, f: Sequence[str], i: int) -> Any:
     if row.kind == "utc":
         return time_of_day(f, i)
@@ -198,8 +232,13 @@ class SentenceTable(Generic[M]):
     require_checksum: bool = True
 
     def encode(self, msg: M) -> str:
-        """The sentence without CR LF (checksum upper-case hex)."""
-        return nmea.sentence(",".join([self.address, *self.prefix, *encode_rows(self.rows, msg)]))
+        """The sentence without CR LF (checksum upper-case hex); the fields of :func:`encode_rows`."""
+        head, encoders = self._encoders
+        return nmea.sentence(",".join([head, *[f(msg) for f in encoders]]) if encoders else head)
+
+    @cached_property
+    def _encoders(self) -> tuple[str, tuple[Callable[[Any], str], ...]]:
+        return ",".join([self.address, *self.prefix]), tuple(_row_encoder(r) for r in self.rows)
 
     def decode(self, raw: bytes | str) -> M:
         """The message of one sentence line (raises Reject naming what was wrong)."""

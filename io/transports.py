@@ -88,13 +88,20 @@ class InputReader:
             self._thread.join(timeout=2.0)
 
     def drain(self, max_chunks: int = 100_000) -> list[Chunk]:
-        """Every chunk queued so far (never blocks)."""
-        out: list[Chunk] = []
-        try:
-            while len(out) < max_chunks:
-                out.append(self.queue.get_nowait())
-        except queue.Empty:
-            pass
+        """Every chunk queued so far (never blocks).
+
+        All at once under the queue's lock, as ``get_nowait`` would take them one by one (on
+        the 200 Hz path: one lock and no ``queue.Empty`` per input and step); a reader
+        blocked on a full queue is woken as by ``get``.
+        """
+        q = self.queue
+        with q.mutex:
+            items = q.queue
+            n = min(len(items), max_chunks)
+            if not n:
+                return []
+            out = [items.popleft() for _ in range(n)]
+            q.not_full.notify(n)
         return out
 
     def health(self) -> dict[str, Any]:

@@ -150,3 +150,34 @@ def test_tss1_and_em_reject_garbage() -> None:
     for bad in (b"\x90" * 9, bytes.fromhex("90 91 FA 00 83 FF E0 FF 39 30"), bytes.fromhex("55 90 00 00 00 00 00 00 00 00")):
         with pytest.raises(Reject):
             em.decode(bad)
+
+
+def _text_tables() -> list:
+    from seapath.io.codec import SentenceTable
+    mods = (ashtech, ixblue, psxn, rdi)
+    return [t for m in mods for t in vars(m).values() if isinstance(t, SentenceTable)]
+
+
+@pytest.mark.parametrize("table", _text_tables(), ids=lambda t: f"{t.address}{''.join(t.prefix)}")
+def test_compiled_encoders_write_what_the_row_rules_write(table) -> None:
+    """SentenceTable.encode (row encoders bound once, for the 200 Hz path) against encode_rows, the
+    rules in full: rounding to zero without a sign, the invalid forms, sign letters, wrapped angles."""
+    import dataclasses
+    import random
+    from seapath.io import nmea
+    from seapath.io.codec import encode_rows
+    rng = random.Random(7)
+    values = [math.nan, 0.0, -0.0, 1e-9, -0.004, 0.004, -0.0051, 1.23456, -123.456, 6.2831, -3.1416, 359.999,
+              1.7e9 + 0.123, math.inf, -math.inf]
+    for _ in range(400):
+        kw = {}
+        for f in dataclasses.fields(table.message):
+            if f.type in ("int", int) or "int" == str(f.type):
+                kw[f.name] = rng.choice([0, 1, 2])
+            elif "None" in str(f.type) and "int" in str(f.type):
+                kw[f.name] = rng.choice([None, 0, 3])
+            else:
+                kw[f.name] = rng.choice(values) * rng.choice([1.0, 0.01, 100.0])
+        msg = table.message(**kw)
+        assert table.encode(msg) == nmea.sentence(",".join([table.address, *table.prefix,
+                                                            *encode_rows(table.rows, msg)])), kw
