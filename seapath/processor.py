@@ -180,6 +180,13 @@ class MotionChain:
         block.motion = motions[0] if len(motions) == 1 else MotionBlock.concat(motions)
 
     def _realtime(self, t: Array, a_down: Array) -> tuple[Array, Array]:
+        if t.size == 1:                                   # the daemon's one sample: no arrays to fill
+            ti, a = float(t[0]), float(a_down[0])
+            h = r = math.nan
+            if self._t_heave is not None and math.isfinite(a):
+                h, r = self.heave.update(a, ti - self._t_heave)
+            self._t_heave = ti
+            return np.array([h]), np.array([r])
         out_h = np.full(t.size, math.nan)
         out_r = np.full(t.size, math.nan)
         upd = self.heave.update
