@@ -144,6 +144,7 @@ class LiveSource:
         record = cfg.recording.enabled if record is None else record
         header = {"format": 1, "inputs": [s.__dict__ for s in specs], "config": config_record(cfg)}
         self.recorder = RecordingWriter(cfg.log.directory, header, cfg.recording) if record else None
+        self._unrecorded: tuple[float, list] | None = None     # the last drain, until after its telegrams
         self.steps = 0
         self.t_step = float("nan")          # host time of the last step (the health clock, recorded in the tick)
         self.data_ready = threading.Event()
@@ -170,8 +171,9 @@ class LiveSource:
         now = self.clock()
         self.imu_ready.clear()             # set again by IMU data that come after this drain
         chunks = [(i, c) for i, r in enumerate(self.readers) for c in r.drain()]
+        self._record()                     # the last step's, if records_after_telegrams() was not called
         if self.recorder is not None:
-            self.recorder.write_tick(now, chunks)
+            self._unrecorded = (now, chunks)   # recorded after the telegrams, in order (records_after_telegrams)
         out = self.pipeline.step(chunks, defer_text=True)   # NMEA: records_after_telegrams()
         self.steps += 1
         imu = self.pipeline.imu_index
@@ -184,9 +186,17 @@ class LiveSource:
         """The records of the NMEA inputs' chunks drained by the last :meth:`next_block`.
 
         Decoded after the step's telegrams: a GNSS epoch's lines (0.3 ms of decoding)
-        come with an IMU sample, and the sample's telegram need not wait for them.
+        come with an IMU sample, and the sample's telegram need not wait for them; nor for
+        the raw recording of the step's chunks, queued here too.
         """
+        self._record()
         return self.pipeline.step_text()
+
+    def _record(self) -> None:
+        if self._unrecorded is not None:
+            now, chunks = self._unrecorded
+            self._unrecorded = None
+            self.recorder.write_tick(now, chunks)   # type: ignore[union-attr]
 
     def health(self) -> dict[str, Any]:
         decoded = self.pipeline.health()
@@ -199,6 +209,7 @@ class LiveSource:
     def close(self) -> None:
         for r in self.readers:
             r.stop()
+        self._record()
         if self.recorder is not None:
             self.recorder.close()
 
