@@ -46,10 +46,11 @@ from .calibration import ImuCalibration
 from .gyro_kf import GyroErrorKf, GyroKfNoise
 from .mru_block import BlockBuilder, MruBlock
 from .mru_measurements import ALIGNING, NOMINAL, Block12Measurements, _wrap
-from .rotation import quat_to_dcm
+from .mru_run import PlainRun
+from .rotation import quat_to_dcm_point
 from .speedlog import SpeedLogState
 from .strapdown import (Quat, Vec, cross, euler_to_quat, exp_series, qmul, qnormalize, quat_to_euler, rotate,
-                        strapdown_block, strapdown_step)
+                        strapdown_step)
 from .types import CourseOverGround, Heading, SpeedLog
 
 Array = NDArray[np.float64]
@@ -97,10 +98,16 @@ class MruConfig:
                 raise ValueError(f"MruConfig.{name} must be a positive finite number, found {v!r}")
 
 
-RUN_MIN_SAMPLES = 8     # blocks from this size on take the run path (Mru._run)
+_FLOOR_COV = np.eye(3) * (0.001 * DEG) ** 2     # apply_external_attitude: block 12's attitude floor, bias covariance
+_FLOOR_COV.flags.writeable = False
 
 
-class Mru(Block12Measurements):
+def _temperatures(temperature_c: Array | None, n: int) -> Array:
+    """The block's sensor temperatures [deg C] (NaN: unknown)."""
+    return np.full(n, math.nan) if temperature_c is None else np.asarray(temperature_c, dtype=float)
+
+
+class Mru(PlainRun, Block12Measurements):
     """Strap-down attitude core with gravity erection and gyro error Kalman filter."""
 
     def __init__(self, cfg: MruConfig) -> None:
@@ -126,7 +133,7 @@ class Mru(Block12Measurements):
         self._lat = cfg.latitude_rad
         self._h = cfg.height_m
         self._vel_n: Vec | None = None
-        self._g = earth.gravity(cfg.latitude_rad if math.isfinite(cfg.latitude_rad) else 0.0, cfg.height_m)
+        self._g = earth.gravity_point(cfg.latitude_rad if math.isfinite(cfg.latitude_rad) else 0.0, cfg.height_m)
         self._w_in_n: Vec = (0.0, 0.0, 0.0)
         self._update_nav_rates()
         # levelling
@@ -176,7 +183,7 @@ class Mru(Block12Measurements):
         self.finish_step()
         if math.isfinite(lat_rad) and math.isfinite(h_m):
             self._lat, self._h = lat_rad, h_m
-            self._g = earth.gravity(lat_rad, h_m)
+            self._g = earth.gravity_point(lat_rad, h_m)        # a float: it meets every sample
             self._update_nav_rates()
 
     def set_velocity(self, vel_n: Vec | None) -> None:
@@ -225,7 +232,6 @@ class Mru(Block12Measurements):
         self.finish_step()
         t = np.asarray(t, dtype=float).reshape(-1)
         n = t.size
-        temp = np.full(n, math.nan) if temperature_c is None else np.asarray(temperature_c, dtype=float)
         cal = self.cfg.calibration
         if cal.increments_identity:          # eq. (2) is the identity: no intervals needed (the common case)
             dth, dv = np.array(dtheta_s, dtype=float), np.array(dv_s, dtype=float)
@@ -233,21 +239,18 @@ class Mru(Block12Measurements):
             prev = self.t_prev if self.t_prev is not None else (t[0] - (t[1] - t[0] if n > 1 else 0.01))
             dt = np.diff(np.concatenate([[prev], t]))
             dt = np.where(dt > 0.0, dt, 1.0)     # bad intervals are rejected in _step; avoid /0 here
-            dth, dv = cal.compensate_increments(dtheta_s, dv_s, dt, temp)
+            dth, dv = cal.compensate_increments(dtheta_s, dv_s, dt, _temperatures(temperature_c, n))
         mag_b = None
         if mag_s is not None and self.cfg.use_magnetometer and math.isfinite(self.cfg.magnetic_variation_rad):
             mag_s = np.asarray(mag_s, dtype=float)
             if np.isfinite(mag_s).any():
-                mag_b = self.cfg.calibration.mag.compensate(mag_s, temp).tolist()
+                mag_b = self.cfg.calibration.mag.compensate(mag_s, _temperatures(temperature_c, n)).tolist()
         out = BlockBuilder(n)
-        dth_l, dv_l, t_l = dth.tolist(), dv.tolist(), t.tolist()
-        # runs of plain samples at once (_run) pay numpy's per-call cost once per run: a gain from a
-        # few samples on (replays), a loss for the daemon's one-sample blocks (same bits either way)
-        finite = (np.isfinite(dth).all(axis=1) & np.isfinite(dv).all(axis=1)) \
-            if mag_b is None and n >= RUN_MIN_SAMPLES else None
+        t_l, dth_l, dv_l = t.tolist(), dth.tolist(), dv.tolist()
         i = 0
         while i < n:
-            if finite is not None and (m := self._run(t, dth, dv, finite, i, out)) > i:
+            # the plain samples in one loop on floats (_run), the others one by one (the same bits)
+            if mag_b is None and (m := self._run(t_l, dth_l, dv_l, i, out)) > i:
                 i = m
                 continue
             self._kf_can_wait = i == n - 1
@@ -308,59 +311,6 @@ class Mru(Block12Measurements):
             else:
                 self._filter_step(t, w_b)
         self._w_prev = w_b
-
-    def _run(self, t: Array, dth: Array, dv: Array, finite: NDArray[np.bool_], i: int, out: "BlockBuilder") -> int:
-        """:meth:`_step` for the samples from ``i`` on that take its plain path, at once; returns the next sample.
-
-        The plain path: levelled, no magnetometer, finite increments, ``0 < dt <= max_gap_s``. The
-        run ends after a sample where a filter step falls due (it runs, or waits at the block's last
-        sample, as in :meth:`_step`: the next samples use its corrections). Each value is made by the
-        same operations as in :meth:`_step` (:func:`~seapath.fusion.strapdown.strapdown_block`;
-        the sums over the interval are sequential, ``np.add.accumulate``), so the bits are the same
-        (``tests/test_speed_kernels.py``); at 200 Hz the per-sample calls cost more than the arithmetic.
-        """
-        n = t.size
-        if not self._levelled or self.t_prev is None:
-            return i
-        dt = t[i:] - np.concatenate(([self.t_prev], t[i:-1]))
-        with np.errstate(invalid="ignore"):
-            plain = finite[i:] & np.isfinite(dt) & (dt > 0.0) & (dt <= self.cfg.max_gap_s)
-        m = int(np.argmin(plain)) if not plain.all() else n - i       # samples on the plain path
-        if m == 0:
-            return i
-        acc_time = np.add.accumulate(np.concatenate(([self._acc_time], dt[:m])))[1:]
-        due = acc_time >= self.cfg.kf_interval_s - 1e-9
-        if due.any():
-            m = int(np.argmax(due)) + 1
-        dt = dt[:m]
-        dth_c = dth[i:i + m] - np.array(self.bias_b) * dt[:, None]                   # block 7
-        dv_t = dv[i:i + m] - np.array(self.accel_bias_b) * dt[:, None]
-        qs, dv_n = strapdown_block(self.q, dth_c, dv_t, self._dtheta_prev, self._dtheta_prev2, self._dv_prev,
-                                   np.array(self._w_in) * dt[:, None])                # eqs. (7), (8), block 8
-        inv = (1.0 / dt)[:, None]
-        f_n, w_b = dv_n * inv, dth_c * inv
-        a = self._acc_f
-        for k in range(3):
-            a[k] = float(np.add.accumulate(np.concatenate(([a[k]], f_n[:, k] * dt)))[-1])
-        self._acc_n += m
-        self._acc_time = float(acc_time[m - 1])
-        self.counters["imu_samples"] += m
-        euler = np.array([quat_to_euler(q) for q in qs])
-        out.add_columns(np.column_stack((euler, w_b, f_n, f_n[:, 2] + self._g)), self.status)
-        self.t_prev = float(t[i + m - 1])
-        self.q = qs[-1]
-        self._dtheta_prev2 = tuple(dth_c[-2].tolist()) if m > 1 else self._dtheta_prev
-        self._dtheta_prev, self._dv_prev = tuple(dth_c[-1].tolist()), tuple(dv_t[-1].tolist())
-        w_last = tuple(w_b[-1].tolist())
-        if due[m - 1]:
-            if m > 1:
-                self._w_prev = tuple(w_b[-2].tolist())
-            if i + m == n:                  # the block's last sample: the step waits (see _step)
-                self._kf_pending = (self.t_prev, w_last)
-            else:
-                self._filter_step(self.t_prev, w_last)
-        self._w_prev = w_last
-        return i + m
 
     # ------------------------------------------------------------------ block 11
     def _lever_velocity_n(self, w_b: Vec) -> Vec:
@@ -424,7 +374,7 @@ class Mru(Block12Measurements):
         fN = f[0] - man[0] - cor[0]
         fE = f[1] - man[1] - cor[1]
         z_tilt = np.array([-fE / self._g, fN / self._g])              # eq. (9), derived signs
-        C = quat_to_dcm(self.q)
+        C = quat_to_dcm_point(self.q)
         self.kf.predict(T, C)
         if t > self.external_until:
             self._update_tilt(z_tilt, T)
@@ -432,8 +382,10 @@ class Mru(Block12Measurements):
         else:
             self._heading_sum, self._heading_n = 0.0, 0
         eps, db = self.kf.take_correction()
-        self.q = qnormalize(qmul(exp_series((eps[0], eps[1], eps[2])), self.q))
-        self.bias_b = [self.bias_b[i] + db[i] for i in range(3)]
+        # Python floats, not numpy scalars: the attitude recursion runs on them per sample (same bits)
+        e0, e1, e2 = eps.tolist()
+        self.q = qnormalize(qmul(exp_series((e0, e1, e2)), self.q))
+        self.bias_b = [b + d for b, d in zip(self.bias_b, db.tolist())]
         self.counters["kf_updates"] += 1
         self._acc_f = [0.0, 0.0, 0.0]
         self._acc_b = [0.0, 0.0, 0.0]
@@ -459,13 +411,14 @@ class Mru(Block12Measurements):
         matrix, or the difference compounds from one late estimate to the next.
         """
         self.finish_step()
-        if not self._levelled or not np.all(np.isfinite(eps_n)):
+        e0, e1, e2 = (float(e) for e in eps_n)
+        if not self._levelled or not (math.isfinite(e0) and math.isfinite(e1) and math.isfinite(e2)):
             return None
-        dq = qnormalize(exp_series((float(eps_n[0]), float(eps_n[1]), float(eps_n[2]))))
+        dq = qnormalize(exp_series((e0, e1, e2)))
         self.q = qnormalize(qmul(dq, self.q))
         P = np.zeros((6, 6))
-        P[0:3, 0:3] = 0.5 * (cov_n + cov_n.T) + np.eye(3) * (0.001 * DEG) ** 2
-        P[3:6, 3:6] = np.eye(3) * (0.001 * DEG) ** 2
+        P[0:3, 0:3] = 0.5 * (cov_n + cov_n.T) + _FLOOR_COV
+        P[3:6, 3:6] = _FLOOR_COV
         self.kf.P = P
         self.kf.x[:] = 0.0
         self.bias_b = [float(x) for x in gyro_bias_b]
@@ -473,7 +426,7 @@ class Mru(Block12Measurements):
         self.external_until = t + hold_s
         self.heading_known = True
         self.counters["external_updates"] = self.counters.get("external_updates", 0) + 1
-        return quat_to_dcm(dq)
+        return quat_to_dcm_point(dq)
 
     # ------------------------------------------------------------------ alignment
     def _level(self, dt: float, f_n: Vec, w_b: Vec) -> None:
@@ -528,7 +481,7 @@ class Mru(Block12Measurements):
         return (10.0 * DEG) ** 2
 
     def _rotate_heading(self, err: float) -> None:
-        self.q = qnormalize(qmul(exp_series((0.0, 0.0, err)), self.q))
+        self.q = qnormalize(qmul(exp_series((0.0, 0.0, float(err))), self.q))     # floats (see _filter_step)
         self.heading_known = True
         self.kf.P[2, 2] = self._initial_heading_var()
         self.kf.P[2, 0:2] = self.kf.P[0:2, 2] = 0.0
@@ -574,10 +527,15 @@ class Mru(Block12Measurements):
         return self._w_in_n
 
     def _nav_rates(self) -> Vec:
-        if not math.isfinite(self._lat):
+        """:func:`~seapath.fusion.earth.earth_rate_n` plus :func:`~seapath.fusion.earth.transport_rate_n`:
+        their operations on one point, with numpy's sin, cos and tan (the same bits, without the arrays)."""
+        lat = self._lat
+        if not math.isfinite(lat):
             return (0.0, 0.0, 0.0)
-        w = earth.earth_rate_n(self._lat)
+        w0, w1, w2 = earth.OMEGA_IE * np.cos(lat), 0.0 * lat, -earth.OMEGA_IE * np.sin(lat)
         v = self._vel_n
         if v is not None:
-            w = w + earth.transport_rate_n(self._lat, self._h, np.array(v))
-        return (float(w[0]), float(w[1]), float(w[2]))
+            rm, rn = earth.radii(lat)
+            h, vn, ve = self._h, v[0], v[1]
+            w0, w1, w2 = w0 + ve / (rn + h), w1 + -vn / (rm + h), w2 + -ve * np.tan(lat) / (rn + h)
+        return (float(w0), float(w1), float(w2))

@@ -34,35 +34,27 @@ class MruBlock:
 
 
 class BlockBuilder:
-    """Collects per-sample outputs in lists (cheap) and turns them into arrays once."""
+    """Collects per-sample outputs in one flat list of floats (cheap) and turns it into arrays once.
+
+    Each sample adds 10 values: roll, pitch, heading, w_b, f_n, a_down (the columns of :meth:`build`).
+    """
 
     _NAN3 = (math.nan, math.nan, math.nan)
 
     def __init__(self, n: int) -> None:
-        self.rows: list[tuple] = []
+        self.values: list[float] = []
         self.status: list[str] = []
-        self._parts: list[Array] = []          # (M, 10) row blocks, in order before ``rows``
 
     def add(self, roll: float, pitch: float, heading: float, w_b: Vec, f_n: Vec, a_down: float,
             status: str) -> None:
-        self.rows.append((roll, pitch, heading, *w_b, *f_n, a_down))
+        self.values += (roll, pitch, heading, *w_b, *f_n, a_down)
         self.status.append(status)
 
     def nan(self, status: str, w_b: Vec = _NAN3, f_n: Vec = _NAN3) -> None:
-        self.rows.append((math.nan, math.nan, math.nan, *w_b, *f_n, math.nan))
+        self.values += (math.nan, math.nan, math.nan, *w_b, *f_n, math.nan)
         self.status.append(status)
 
-    def add_columns(self, rows: Array, status: str) -> None:
-        """M rows at once, (M, 10) in the order of :meth:`add`: roll, pitch, heading, w_b, f_n, a_down."""
-        if self.rows:
-            self._parts.append(np.array(self.rows, dtype=float).reshape(-1, 10))
-            self.rows = []
-        self._parts.append(rows)
-        self.status.extend([status] * len(rows))
-
     def build(self, t: Array) -> MruBlock:
-        a = np.array(self.rows, dtype=float).reshape(-1, 10)
-        if self._parts:
-            a = np.concatenate([*self._parts, a])
+        a = np.array(self.values, dtype=float).reshape(-1, 10)
         return MruBlock(t=t, roll=a[:, 0], pitch=a[:, 1], heading=a[:, 2], rate_b=a[:, 3:6],
                         f_n=a[:, 6:9], a_down=a[:, 9], status=self.status)

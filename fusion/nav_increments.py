@@ -46,6 +46,7 @@ class InertialIncrements:
         self.sums: list[Sums] = []
         self._a_prev: tuple[float, float, float] | None = None
         self.restarts = 0
+        self._block: tuple[list[float], Array] | None = None     # the last block's epochs and sums (6, N)
 
     def add(self, t: Array, f_n: Array, a_down: Array) -> None:
         """Append IMU epochs ``t`` (N,) with ``f_n`` (N, 3) and ``a_down = f_d + g`` (N,)."""
@@ -55,6 +56,7 @@ class InertialIncrements:
         if n >= BLOCK_MIN_SAMPLES and self._a_prev is not None and self._add_block(t, f_n, a_down):
             self._trim()
             return
+        self._block = None
         for ti, (an, ae, _), ad in zip(t.tolist(), f_n.tolist(), a_down.tolist()):
             self._add_one(ti, an, ae, ad)
         self._trim()
@@ -90,21 +92,44 @@ class InertialIncrements:
         self._a_prev = (an, ae, ad)
 
     def _add_block(self, t: Array, f_n: Array, a_down: Array) -> bool:
-        """The block at once, if every sample is good (else False: the float loop decides)."""
-        a = np.column_stack((f_n[:, 0], f_n[:, 1], a_down))
-        tt = np.concatenate(([self.t[-1]], t))
-        d = np.diff(tt)
-        if not (np.isfinite(a).all() and np.all(d > 0.0) and np.all(d <= self.max_gap_s)):
+        """The block at once, if every sample is good (else False: the float loop decides).
+
+        Axis by axis, (3, N + 1) with the previous epoch in column 0: numpy's cumulative sum is
+        sequential, the same additions as :meth:`_add_one`'s."""
+        n = t.size
+        tt = np.empty(n + 1)
+        tt[0], tt[1:] = self.t[-1], t
+        d = tt[1:] - tt[:-1]
+        a = np.empty((3, n + 1))
+        a[:, 0] = self._a_prev
+        a[0:2, 1:], a[2, 1:] = f_n[:, 0:2].T, a_down
+        d_min = d.min()
+        if not (d_min > 0.0 and d.max() <= self.max_gap_s and np.isfinite(a).all()):
             return False
-        h = (0.5 * d)[:, None]
-        a_all = np.vstack((np.array(self._a_prev)[None, :], a))
-        s0 = np.array(self.sums[-1])
-        v = np.cumsum(np.vstack((s0[None, :3], (a_all[:-1] + a_all[1:]) * h)), axis=0)
-        p = np.cumsum(np.vstack((s0[None, 3:], (v[:-1] + v[1:]) * h)), axis=0)
-        self.t.extend(t.tolist())
-        self.sums.extend(map(tuple, np.hstack((v[1:], p[1:])).tolist()))  # type: ignore[arg-type]
-        self._a_prev = tuple(a[-1].tolist())  # type: ignore[assignment]
+        h = 0.5 * d
+        s0 = self.sums[-1]
+        v = np.empty((3, n + 1))
+        v[:, 0] = s0[:3]
+        np.multiply(a[:, :-1] + a[:, 1:], h, out=v[:, 1:])
+        vp = np.empty((6, n + 1))
+        np.cumsum(v, axis=1, out=vp[0:3])
+        vp[3:, 0] = s0[3:]
+        np.multiply(vp[0:3, :-1] + vp[0:3, 1:], h, out=vp[3:, 1:])
+        np.cumsum(vp[3:], axis=1, out=vp[3:])
+        t_l = t.tolist()
+        self.t.extend(t_l)
+        self.sums.extend(zip(*vp[:, 1:].tolist()))
+        self._a_prev = tuple(a[:, -1].tolist())  # type: ignore[assignment]
+        # at() of these epochs finds each one's own entry (no two kept epochs within its 1e-9)
+        self._block = (t_l, vp[:, 1:]) if d_min > 2e-9 else None
         return True
+
+    def block_sums(self, t: list[float]) -> Array | None:
+        """``at`` of each epoch ``t`` as (6, N) when they are the epochs of the last :meth:`add`, else None."""
+        b = self._block
+        if b is None or b[0] != t or self.t[-len(t):] != t:
+            return None
+        return b[1]
 
     def _trim(self) -> None:
         if self.t and self.t[-1] - self.t[0] > 2.0 * self.keep_s:

@@ -292,6 +292,20 @@ class PositionTracker:
         rows, self._ref_last = _offsets_from(self._ref, self._ref_last, t, self.inertial)
         return rows
 
+    def _offsets_array(self, t: Array, t_l: list[float]) -> Array:
+        """:meth:`_offsets` as (6, N): at once when ``t`` are the epochs the increments were given last
+        and all lie within the horizon (the same operations as :func:`_offsets_from`), else through it."""
+        t_e, s_e = self._ref  # type: ignore[misc]
+        sums = self.inertial.block_sums(t_l)
+        if sums is None or not t_l[-1] - t_e <= INERTIAL_HORIZON_S:
+            return np.array(self._offsets(t_l), dtype=float).T
+        v0, p0 = np.array(s_e[:3])[:, None], np.array(s_e[3:])[:, None]
+        o = np.empty((6, t.size))
+        np.subtract(sums[:3], v0, out=o[:3])
+        np.subtract(sums[3:] - p0, v0 * (t - t_e), out=o[3:])
+        self._ref_last = (t_l[-1], tuple(o[:, -1].tolist()))  # type: ignore[assignment]
+        return o
+
     # ---------------------------------------------------------------- outputs
     def gnss_ok(self, t: float) -> bool:
         return t - self.t_fix <= self.gnss_timeout_s
@@ -317,8 +331,10 @@ class PositionTracker:
             if v_dr is not None and np.any(v_dr != self.vel_n):
                 self._set_velocity(float(t[0]), v_dr, from_gnss=False)
         t_l = t.tolist()
-        offs = self._offsets(t_l) if self._ref is not None else None
-        nb = self._propagate_small(t_l, offs) if n <= SMALL_BLOCK else self._propagate_arrays(t, offs)
+        if n <= SMALL_BLOCK:
+            nb = self._propagate_small(t_l, self._offsets(t_l) if self._ref is not None else None)
+        else:
+            nb = self._propagate_arrays(t, self._offsets_array(t, t_l) if self._ref is not None else None)
         self._output_valid = bool(nb.quality[-1] != QUALITY_NONE)
         dt = float(t[0]) - self._t_out
         if 0.0 < dt < 0.1:
@@ -351,23 +367,41 @@ class PositionTracker:
         if self.blends and math.isnan(self.blends[-1].t_within_sigma):
             self.blends[-1].t_within_sigma = t
 
-    def _propagate_arrays(self, t: Array, offs: list[Offsets] | None) -> NavBlock:
-        """:meth:`propagate` on arrays (blocks longer than ``SMALL_BLOCK``), before any blend."""
+    def _propagate_arrays(self, t: Array, offs: Array | None) -> NavBlock:
+        """:meth:`propagate` on arrays (blocks longer than ``SMALL_BLOCK``), before any blend; ``offs`` (6, N).
+
+        :func:`_advance` and :func:`_shifted` on the anchor's radii, kept (the same values)."""
         n = t.size
-        lat, lon, h = _advance(self.anchor, self.vel_n, t)  # type: ignore[arg-type]
+        t0, lat0, lon0, h0 = self.anchor  # type: ignore[misc]
+        if self._radii_at[0] != lat0:                         # once per anchor, not per block
+            self._radii_at = (lat0, *(float(r) for r in earth.radii(lat0)))
+        _, rm, rn = self._radii_at
+        dt = t - t0
+        v = self.vel_n
+        lat = lat0 + v[0] * dt / (rm + h0)
+        lon = lon0 + v[1] * dt / ((rn + h0) * math.cos(lat0))
+        h = h0 - v[2] * dt
         ages = t - self.t_fix
-        quality = np.where(ages <= self.gnss_timeout_s, self.quality_fix,
-                           np.where(ages <= self.gnss_timeout_s + self.dr_limit_s, QUALITY_DR, QUALITY_NONE))
-        sigma = np.where(ages <= self.gnss_timeout_s, self.sigma_fix,
-                         np.hypot(self.sigma_fix if math.isfinite(self.sigma_fix) else 0.0,
-                                  self.dr_growth * np.maximum(ages - self.gnss_timeout_s, 0.0)))
-        bad = quality == QUALITY_NONE
-        vel = np.tile(self.vel_n if self.vel_known else np.full(3, math.nan), (n, 1))
+        if self.quality_fix != QUALITY_NONE and ages.max() <= self.gnss_timeout_s:    # every epoch: the fix's
+            quality, sigma, bad = np.full(n, self.quality_fix, dtype=int), np.full(n, self.sigma_fix), None
+        else:
+            quality = np.where(ages <= self.gnss_timeout_s, self.quality_fix,
+                               np.where(ages <= self.gnss_timeout_s + self.dr_limit_s, QUALITY_DR, QUALITY_NONE))
+            sigma = np.where(ages <= self.gnss_timeout_s, self.sigma_fix,
+                             np.hypot(self.sigma_fix if math.isfinite(self.sigma_fix) else 0.0,
+                                      self.dr_growth * np.maximum(ages - self.gnss_timeout_s, 0.0)))
+            bad = quality == QUALITY_NONE
+        vel = np.empty((n, 3))
+        if self.vel_known:
+            vel[:] = v
+        else:
+            vel.fill(math.nan)
         if offs is not None:
-            o = np.array(offs)
-            lat, lon, h = _shifted(self.anchor, (lat, lon, h), (o[:, 0], o[:, 1], o[:, 2], o[:, 3], o[:, 4], o[:, 5]))
-            vel = vel + o[:, :3]
-        if bad.any():
+            lat = lat + offs[3] / (rm + h0)
+            lon = lon + offs[4] / ((rn + h0) * math.cos(lat0))
+            h = h - offs[5]
+            vel += offs[:3].T
+        if bad is not None and bad.any():
             lat, lon, h = (np.where(bad, math.nan, x) for x in (lat, lon, h))
             vel[bad] = math.nan
             sigma = np.where(bad, math.nan, sigma)

@@ -217,3 +217,11 @@ def rotvec_of_dcm_point(C: Array) -> Array:
     s = math.sqrt(x * x + y * y + z * z)
     k = 2.0 if s < 1e-12 else 2.0 * float(np.arctan2(s, w)) / s
     return np.array([k * x, k * y, k * z])
+
+
+def quat_to_dcm_point(q: tuple[float, float, float, float]) -> Array:
+    """:func:`quat_to_dcm` of one quaternion ``q_nb`` (w, x, y, z floats): the same products, on floats."""
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])

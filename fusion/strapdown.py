@@ -41,8 +41,6 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numpy as np
-
 Vec = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 
@@ -123,7 +121,7 @@ def sculling_dv(dtheta: Vec, dv: Vec, dtheta_prev: Vec, dv_prev: Vec) -> Vec:
 
 def _coning_sculling(d0: Any, d1: Any, d2: Any, p0: Any, p1: Any, p2: Any, r0: Any, r1: Any, r2: Any,
                      v0: Any, v1: Any, v2: Any, u0: Any, u1: Any, u2: Any) -> tuple[Any, ...]:
-    """Eq. (8) ``coning_rotation`` and block 8 ``sculling_dv`` written out, on floats or arrays alike.
+    """Eq. (8) ``coning_rotation`` and block 8 ``sculling_dv`` written out (``Mru._run`` inlines it too).
 
     ``d``/``v``: this sample's angle and velocity increments, ``p``/``u`` the previous sample's,
     ``r`` the angle increment before that. Returns the rotation vector ``f0..f2`` and the
@@ -183,63 +181,6 @@ def strapdown_step(q_nb: Quat, dtheta: Vec, dv: Vec, dtheta_prev: Vec, dtheta_pr
     if qw < 0.0:
         n = -n
     return (qw / n, qx / n, qy / n, qz / n), dv_n
-
-
-def strapdown_block(q_nb: Quat, dtheta: np.ndarray, dv: np.ndarray, dtheta_prev: Vec, dtheta_prev2: Vec,
-                    dv_prev: Vec, zeta_n: np.ndarray) -> tuple[list[Quat], np.ndarray]:
-    """:func:`strapdown_step` over M consecutive samples: ``(q_nb after each sample, dv_n (M, 3))``.
-
-    ``dtheta``, ``dv`` and ``zeta_n`` are (M, 3); ``dtheta_prev``, ``dtheta_prev2`` and ``dv_prev``
-    belong to the sample before the first. Coning, sculling and the series terms do not depend on
-    the attitude and are evaluated for all samples at once (numpy's element-wise products, sums and
-    quotients round as Python's; each expression is written as in :func:`strapdown_step`); only the
-    quaternion recursion runs sample by sample. The same bits as :func:`strapdown_step` sample by
-    sample (``tests/test_speed_kernels.py``).
-    """
-    d0, d1, d2 = dtheta[:, 0], dtheta[:, 1], dtheta[:, 2]
-    p = np.vstack((dtheta_prev, dtheta[:-1]))
-    r = np.vstack((dtheta_prev2, dtheta_prev, dtheta[:-2]))[:len(dtheta)]
-    u = np.vstack((dv_prev, dv[:-1]))
-    p0, p1, p2, r0, r1, r2, u0, u1, u2 = p[:, 0], p[:, 1], p[:, 2], r[:, 0], r[:, 1], r[:, 2], u[:, 0], u[:, 1], u[:, 2]
-    v0, v1, v2 = dv[:, 0], dv[:, 1], dv[:, 2]
-    f0, f1, f2, b0, b1, b2 = _coning_sculling(d0, d1, d2, p0, p1, p2, r0, r1, r2, v0, v1, v2, u0, u1, u2)
-    a2 = 0.25 * (f0 * f0 + f1 * f1 + f2 * f2)
-    s = 0.5 * (1.0 - a2 / 6.0)
-    body = np.column_stack((1.0 - 0.5 * a2, s * f0, s * f1, s * f2)).tolist()
-    n0, n1, n2 = -zeta_n[:, 0], -zeta_n[:, 1], -zeta_n[:, 2]
-    a2 = 0.25 * (n0 * n0 + n1 * n1 + n2 * n2)
-    s = 0.5 * (1.0 - a2 / 6.0)
-    nav = np.column_stack((1.0 - 0.5 * a2, s * n0, s * n1, s * n2)).tolist()
-    turning = ((zeta_n[:, 0] != 0.0) | (zeta_n[:, 1] != 0.0) | (zeta_n[:, 2] != 0.0)).tolist()
-    qs = _attitude_recursion(q_nb, body, nav, turning)
-    q = np.array([q_nb, *qs[:-1]])                 # the attitude at the start of each interval
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    tx = 2.0 * (y * b2 - z * b1)
-    ty = 2.0 * (z * b0 - x * b2)
-    tz = 2.0 * (x * b1 - y * b0)
-    dv_n = np.column_stack((b0 + w * tx + y * tz - z * ty, b1 + w * ty + z * tx - x * tz,
-                            b2 + w * tz + x * ty - y * tx))
-    return qs, dv_n
-
-
-def _attitude_recursion(q_nb: Quat, body: list, nav: list, turning: list) -> list[Quat]:
-    """Eq. (7) sample by sample: ``q <- normalise(nav_k * q * body_k)`` (``nav_k`` only where ``turning``)."""
-    w, x, y, z = q_nb
-    out = []
-    for (c, e1, e2, e3), (cz, g1, g2, g3), turn in zip(body, nav, turning):
-        qw = w * c - x * e1 - y * e2 - z * e3
-        qx = w * e1 + x * c + y * e3 - z * e2
-        qy = w * e2 - x * e3 + y * c + z * e1
-        qz = w * e3 + x * e2 - y * e1 + z * c
-        if turn:
-            qw, qx, qy, qz = (cz * qw - g1 * qx - g2 * qy - g3 * qz, cz * qx + g1 * qw + g2 * qz - g3 * qy,
-                              cz * qy - g1 * qz + g2 * qw + g3 * qx, cz * qz + g1 * qy - g2 * qx + g3 * qw)
-        n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        if qw < 0.0:
-            n = -n
-        w, x, y, z = qw / n, qx / n, qy / n, qz / n
-        out.append((w, x, y, z))
-    return out
 
 
 def quat_to_euler(q: Quat) -> tuple[float, float, float]:

@@ -8,7 +8,7 @@ from seapath.fusion.mru import Mru, MruConfig
 from seapath.fusion.smoother import GnssSmoother, SmootherConfig
 from seapath.fusion.smoother_terms import RateHistory, cross_rows, lever_velocity_b
 from seapath.fusion.strapdown import (attitude_update, coning_rotation, qnormalize, rotate, sculling_dv,
-                                      strapdown_block, strapdown_step)
+                                      strapdown_step)
 
 
 def _vec(rng: np.random.Generator, scale: float) -> tuple[float, float, float]:
@@ -55,23 +55,6 @@ def test_conversions_about_the_kept_origin_match_the_earth_functions_bit_for_bit
         p = 3000.0 * rng.standard_normal(3)
         assert sm._to_lla(p) == tuple(float(x) for x in earth.ned_to_lla(p, ref))
         assert np.array_equal(sm._C_n0_n(lat, lon), earth.C_ne(ref[0], ref[1]) @ earth.C_ne(lat, lon).T)
-
-
-def test_strapdown_block_is_strapdown_step_sample_by_sample_bit_for_bit():
-    rng = np.random.default_rng(11)
-    for m in (1, 2, 3, 40):
-        q0 = qnormalize(tuple(float(x) for x in rng.standard_normal(4)))  # type: ignore[arg-type]
-        dth, dv = 0.01 * rng.standard_normal((m, 3)), 0.05 * rng.standard_normal((m, 3))
-        zeta = 1e-6 * rng.standard_normal((m, 3))
-        zeta[::2] = 0.0
-        prev, prev2, dv_prev = _vec(rng, 0.01), _vec(rng, 0.01), _vec(rng, 0.05)
-        qs, dv_n = strapdown_block(q0, dth, dv, prev, prev2, dv_prev, zeta)
-        q = q0
-        for k in range(m):
-            d, v = tuple(dth[k].tolist()), tuple(dv[k].tolist())
-            q, dv_k = strapdown_step(q, d, v, prev, prev2, dv_prev, tuple(zeta[k].tolist()))
-            assert qs[k] == q and tuple(dv_n[k].tolist()) == dv_k
-            prev2, prev, dv_prev = prev, d, v
 
 
 def _mru_outputs(plain_path: bool) -> list[np.ndarray]:
