@@ -45,7 +45,7 @@ from numpy.typing import NDArray
 
 from .fusion import rotation
 from .fusion.mru import Mru, MruBlock
-from .fusion.rotation import quat_to_dcm
+from .fusion.rotation import quat_to_dcm_point
 from .fusion.navigator import PositionTracker
 from .fusion.smoother import GnssSmoother, SmootherConfig, SmootherEstimate
 from .fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading
@@ -343,7 +343,7 @@ class GnssAiding:
             # the attitude prior for the first state and for restarts after a divergence
             sig = self.mru.kf.sigma_attitude
             s_head = float(sig[2]) if self.mru.heading_known else 3.0
-            self._post("init", quat_to_dcm(self.mru.q), max(float(max(sig[0], sig[1])), 0.5 * DEG), s_head)
+            self._post("init", quat_to_dcm_point(self.mru.q), max(float(max(sig[0], sig[1])), 0.5 * DEG), s_head)
             self._initialised, self._t_init = True, float(t[-1])
         self._post("imu", np.asarray(t), np.asarray(mb.dtheta_b), np.asarray(mb.dv_b))
         self._t_posted = float(t[-1])
@@ -352,7 +352,7 @@ class GnssAiding:
         if t[-1] - self._t_tilt >= 1.0 and t[-1] > self.mru.external_until:
             # the MRU erects on gravity by itself (no fresh feedback): its tilt bounds the coasting graph
             sig = self.mru.kf.sigma_attitude
-            self._post("tilt", float(t[-1]), quat_to_dcm(self.mru.q), float(max(sig[0], sig[1])))
+            self._post("tilt", float(t[-1]), quat_to_dcm_point(self.mru.q), float(max(sig[0], sig[1])))
             self._t_tilt = float(t[-1])
         # Messages go to the smoother in batches, one round trip each: a batch ends with the
         # first IMU segment after a GNSS record (it makes the epoch's state: an estimate comes

@@ -31,7 +31,7 @@ from .fusion.heave import RealtimeHeave
 from .gnss_aiding import GnssAiding, make_link
 from .fusion.lever import MotionBlock, MotionPoints, snapshot_values
 from .fusion.mru import NOMINAL, Mru
-from .fusion.rotation import quat_to_dcm
+from .fusion.rotation import quat_to_dcm_point
 from .fusion.navigator import QUALITY_DR, QUALITY_NONE, PositionTracker
 from .fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading, SpeedLog, UtcTime
 
@@ -379,7 +379,7 @@ class Processor:
     def _C_nb(self) -> Array | None:
         if not self.mru.levelled:
             return None
-        return quat_to_dcm(self.mru.q)
+        return quat_to_dcm_point(self.mru.q)
 
     def _on_fix(self, fix: GnssFix) -> None:
         self.nav.add_fix(fix, self._C_nb())
@@ -446,7 +446,7 @@ class Processor:
             self._exported.append(MotionInputs(n, mb.a_down, mb.f_n))
         sig_now = self.mru.kf.sigma_attitude
         sig = sig_now[None, :] if n == 1 else np.tile(sig_now, (n, 1))
-        status = [LEVELLING if not math.isfinite(r) else s for r, s in zip(mb.roll, mb.status)]
+        status = [LEVELLING if not math.isfinite(r) else s for r, s in zip(mb.roll.tolist(), mb.status)]
         if n:
             self._last_rate_b = mb.rate_b[-1]
         block = SolutionBlock(t=imu.t, lat=nb.lat, lon=nb.lon, h=nb.h, vel_n=nb.vel_n, roll=mb.roll,
