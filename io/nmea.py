@@ -32,6 +32,8 @@ import datetime as _dt
 import math
 import re
 from dataclasses import dataclass
+from functools import reduce
+from operator import xor
 
 NAN = math.nan
 KNOT_MPS = 1852.0 / 3600.0          # 1 international knot in m/s
@@ -44,11 +46,15 @@ _TALKER = re.compile(r"[A-Z0-9]{2}")
 # ---------------------------------------------------------------- framing
 
 def checksum(body: str) -> int:
-    """8-bit XOR of every character of ``body`` (the text between ``$`` and ``*``)."""
-    cs = 0
-    for ch in body:
-        cs ^= ord(ch)
-    return cs
+    """8-bit XOR of every character of ``body`` (the text between ``$`` and ``*``).
+
+    Characters above 255 (not NMEA, but a garbled line may hold them) fold in by their code point,
+    as ``ord`` gives it; the bytes' XOR runs in C (every sentence read and written passes here).
+    """
+    try:
+        return reduce(xor, body.encode("latin-1"), 0)
+    except UnicodeEncodeError:
+        return reduce(xor, map(ord, body), 0)
 
 
 def sentence(body: str) -> str:
