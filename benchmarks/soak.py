@@ -95,7 +95,7 @@ def run(hours: float, scenario: str, sample_s: float, partial: Path | None = Non
     while thread.is_alive():
         thread.join(timeout=sample_s)
         if daemon._proc is not None:
-            rows.append(sample(daemon, t0))
+            rows.append({**sample(daemon, t0), "running": thread.is_alive()})   # the last one: after the stop
             r = rows[-1]
             print(f"  {r['wall_s']:8.0f} s wall  {r['sim_h']:6.2f} h  rss {r['rss_mb']:.0f} MB  smoother "
                   f"{r.get('smoother_rss_mb', float('nan')):.0f} MB  queues {r.get('smoother_queue')}/"
@@ -134,7 +134,9 @@ def summarise(daemon, rows: list[dict], hours: float, wall_s: float, tmp: Path) 
     sm_ok = bool(end and base and end.get("smoother_rss_mb", 0) <= base.get("smoother_rss_mb", 0) * 1.10 + 20.0)
     # a slow leak passes the bound above within a day and fills the disk of a ship in a year:
     # the growth over the second half of the run, per simulated day, must be small as well
-    slope = {k: growth_mb_per_day(good, k, hours / 2.0) for k in ("rss_mb", "smoother_rss_mb")}
+    # while it runs: the sample after the stop holds the shutdown's buffers (the final CSV and log writes)
+    running = [r for r in good if r.get("running", True)]
+    slope = {k: growth_mb_per_day(running, k, hours / 2.0) for k in ("rss_mb", "smoother_rss_mb")}
     counters = snap.counters if snap else {}
     checks = {
         "rss_flat": rss_ok and slope["rss_mb"] <= MAX_GROWTH_MB_PER_DAY,
