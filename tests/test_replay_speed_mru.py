@@ -48,9 +48,10 @@ def test_quat_to_dcm_point_is_quat_to_dcm_bit_for_bit() -> None:
         assert np.array_equal(quat_to_dcm_point(q), quat_to_dcm(q))  # type: ignore[arg-type]
 
 
-def _mru_outputs(sizes: list[int], plain_path: bool = True) -> list[np.ndarray]:
+def mru_outputs(sizes: list[int], plain_path: bool = True, overflow: bool = True) -> list[np.ndarray]:
     """An MRU through levelling, filter steps inside blocks and at their ends, aiding, smoother
-    feedback, a gap, a sample back in time, a non-finite one and one whose sum overflows."""
+    feedback, a gap, a sample back in time, a non-finite one and (``overflow``) one whose sum
+    overflows, which poisons the rest."""
     cfg = MruConfig(latitude_rad=math.radians(60.0), lever_imu_to_cg_b=(1.0, 0.5, 2.0), kf_interval_s=0.5,
                     level_time_s=2.0)
     mru = Mru(cfg)
@@ -64,7 +65,8 @@ def _mru_outputs(sizes: list[int], plain_path: bool = True) -> list[np.ndarray]:
     dth = 0.002 * rng.standard_normal((n, 3)) + np.array([0.0, 0.0, 1e-4])
     dv = 0.005 * rng.standard_normal((n, 3)) + np.array([0.0, 0.0, -9.81 * 0.005])
     dth[2400, 1] = math.nan
-    dv[2600] = (1e308, 1e308, -1e308)                      # finite, but their sum is not (poisons the rest)
+    if overflow:
+        dv[2600] = (1e308, 1e308, -1e308)                  # finite, but their sum is not (poisons the rest)
     out: list[np.ndarray] = []
     i0, k = 0, 0
     while i0 < n:
@@ -85,7 +87,7 @@ def _mru_outputs(sizes: list[int], plain_path: bool = True) -> list[np.ndarray]:
     return out
 
 
-def _flat(outputs: list[np.ndarray]) -> list[np.ndarray]:
+def flat(outputs: list[np.ndarray]) -> list[np.ndarray]:
     """Per kind (roll, pitch, ... NOMINAL), all blocks joined; then the final state."""
     blocks, state = outputs[:-4], outputs[-4:]
     return [np.concatenate(blocks[j::7]) for j in range(7)] + state
@@ -95,7 +97,7 @@ def _flat(outputs: list[np.ndarray]) -> list[np.ndarray]:
 @pytest.mark.parametrize("sizes", [[1], [37], [1, 2, 40, 7, 100]])
 def test_mru_block_sizes_give_the_bits_of_sample_by_sample(sizes: list[int]) -> None:
     """Blocks of one sample (the daemon), of 37, and mixed: the plain path against :meth:`Mru._step` alone."""
-    fast, slow = _flat(_mru_outputs(sizes)), _flat(_mru_outputs(sizes, plain_path=False))
+    fast, slow = flat(mru_outputs(sizes)), flat(mru_outputs(sizes, plain_path=False))
     assert len(fast) == len(slow)
     for a, b in zip(fast, slow):
         assert a.shape == b.shape and same(a, b)

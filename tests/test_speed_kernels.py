@@ -4,7 +4,6 @@ import math
 import numpy as np
 
 from seapath.fusion import earth
-from seapath.fusion.mru import Mru, MruConfig
 from seapath.fusion.smoother import GnssSmoother, SmootherConfig
 from seapath.fusion.smoother_terms import RateHistory, cross_rows, lever_velocity_b
 from seapath.fusion.strapdown import (attitude_update, coning_rotation, qnormalize, rotate, sculling_dv,
@@ -57,45 +56,11 @@ def test_conversions_about_the_kept_origin_match_the_earth_functions_bit_for_bit
         assert np.array_equal(sm._C_n0_n(lat, lon), earth.C_ne(ref[0], ref[1]) @ earth.C_ne(lat, lon).T)
 
 
-def _mru_outputs(plain_path: bool) -> list[np.ndarray]:
-    """An MRU through levelling, filter steps (inside blocks and at their ends), aiding between
-    blocks, a gap, a sample back in time and a non-finite one; the block outputs and the state."""
-    cfg = MruConfig(latitude_rad=math.radians(60.0), lever_imu_to_cg_b=(1.0, 0.5, 2.0), kf_interval_s=0.5,
-                    level_time_s=2.0)
-    mru = Mru(cfg)
-    if not plain_path:
-        mru._run = lambda *args: args[-2]                  # type: ignore[method-assign]  # sample by sample only
-    rng = np.random.default_rng(2)
-    n = 4000
-    t = 1000.0 + 0.005 * np.arange(n)
-    t[1500:] += 0.7                                        # a gap
-    t[2500] = t[2499] - 0.001                              # back in time
-    dth = 0.002 * rng.standard_normal((n, 3)) + np.array([0.0, 0.0, 1e-4])
-    dv = 0.005 * rng.standard_normal((n, 3)) + np.array([0.0, 0.0, -9.81 * 0.005])
-    dth[3000, 1] = math.nan
-    out: list[np.ndarray] = []
-    sizes = [37, 40, 100, 1, 2, 63]
-    i0, k = 0, 0
-    while i0 < n:
-        i1 = min(n, i0 + sizes[k % len(sizes)])
-        b = mru.add_imu_block(t[i0:i1], dth[i0:i1], dv[i0:i1])
-        if k % 3 == 0:
-            mru.finish_step()
-        if k % 7 == 0:
-            mru.set_velocity((5.0 + 0.01 * k, 1.0, 0.0))
-            mru.set_position(math.radians(60.0) + 1e-6 * k, 10.0)
-        if k == 40:
-            mru.apply_external_attitude(np.array([1e-3, -2e-3, 5e-3]), np.eye(3) * 1e-6, np.array([1e-5, 0, 0]),
-                                        np.array([1e-3, 0.0, 0.0]), float(t[i1 - 1]))
-        out += [b.roll, b.pitch, b.heading, b.rate_b, b.f_n, b.a_down, np.array([s == "NOMINAL" for s in b.status])]
-        i0, k = i1, k + 1
-    out += [np.array(mru.q), np.array(mru.bias_b), mru.kf.P.copy(), np.array(list(mru.counters.values()))]
-    return out
-
-
 def test_mru_runs_of_plain_samples_give_the_bits_of_sample_by_sample():
-    fast, slow = _mru_outputs(True), _mru_outputs(False)
+    from test_replay_speed_mru import flat, mru_outputs
+    sizes = [37, 40, 100, 1, 2, 63]
+    fast, slow = flat(mru_outputs(sizes, overflow=False)), flat(mru_outputs(sizes, plain_path=False, overflow=False))
     assert len(fast) == len(slow)
     for a, b in zip(fast, slow):
         assert np.array_equal(a, b, equal_nan=True)
-
+    assert np.isfinite(fast[4][-1]).all()                  # no sample poisons the state
