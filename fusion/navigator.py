@@ -167,7 +167,7 @@ class PositionTracker:
         self.inertial = InertialIncrements()
         self._ref: tuple[float, Sums] | None = None      # the anchor's epoch and sums (a smoother estimate)
         self._ref_last: tuple[float, Offsets] | None = None   # the latest offsets within the horizon
-        self._radii_at = (math.nan, math.nan, math.nan)    # (lat, R_M, R_N) of the anchor, for the per-epoch path
+        self._radii_at = (math.nan, math.nan, math.nan)    # (lat, R_M, R_N) of the anchor (_anchor_radii)
 
     # ---------------------------------------------------------------- measurements
     def set_state(self, t: float, lat: float, lon: float, h: float, vel_n: Array, sigma_h: float,
@@ -307,6 +307,12 @@ class PositionTracker:
         return o
 
     # ---------------------------------------------------------------- outputs
+    def _anchor_radii(self, lat0: float) -> tuple[float, float]:
+        """``earth.radii`` at the anchor's latitude (R_M, R_N), computed once per anchor."""
+        if self._radii_at[0] != lat0:
+            self._radii_at = (lat0, *(float(r) for r in earth.radii(lat0)))
+        return self._radii_at[1], self._radii_at[2]
+
     def gnss_ok(self, t: float) -> bool:
         return t - self.t_fix <= self.gnss_timeout_s
 
@@ -373,9 +379,7 @@ class PositionTracker:
         :func:`_advance` and :func:`_shifted` on the anchor's radii, kept (the same values)."""
         n = t.size
         t0, lat0, lon0, h0 = self.anchor  # type: ignore[misc]
-        if self._radii_at[0] != lat0:                         # once per anchor, not per block
-            self._radii_at = (lat0, *(float(r) for r in earth.radii(lat0)))
-        _, rm, rn = self._radii_at
+        rm, rn = self._anchor_radii(lat0)
         dt = t - t0
         v = self.vel_n
         lat = lat0 + v[0] * dt / (rm + h0)
@@ -410,9 +414,7 @@ class PositionTracker:
     def _propagate_small(self, t: list[float], offs: list[Offsets] | None) -> NavBlock:
         """:meth:`propagate` after the dead-reckoning switch, epoch by epoch: the same arithmetic on floats."""
         t0, lat0, lon0, h0 = self.anchor  # type: ignore[misc]
-        if self._radii_at[0] != lat0:                         # once per anchor, not per epoch
-            self._radii_at = (lat0, *(float(r) for r in earth.radii(lat0)))
-        _, rm, rn = self._radii_at
+        rm, rn = self._anchor_radii(lat0)
         v0, v1, v2 = self.vel_n.tolist()
         vel = (v0, v1, v2) if self.vel_known else (math.nan,) * 3
         sig0 = self.sigma_fix if math.isfinite(self.sigma_fix) else 0.0

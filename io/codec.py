@@ -164,15 +164,7 @@ def _row_encoder(row: Row) -> Callable[[Any], str]:
     if row.kind != "num":
         return lambda msg: _encode_field(row, getattr(msg, attr))
     scale, fmt = row.scale, row.fmt
-    zero = fmt % 0.0
-
-    def num_field(msg: Any) -> str:           # fixed(value * scale, fmt), inline
-        x = getattr(msg, attr) * scale
-        if not math.isfinite(x):
-            return ""
-        text = fmt % x
-        return zero if float(text) == 0.0 else text
-    return num_field
+    return lambda msg: fixed(getattr(msg, attr) * scale, fmt)
 
 
 def _decode_field(row: Field, f: Sequence[str], i: int) -> Any:
