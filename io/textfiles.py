@@ -54,9 +54,11 @@ Time-tagged NMEA log (:func:`iter_nmea_log`)::
 """
 from __future__ import annotations
 
+import io
 import math
 import os
 from dataclasses import dataclass
+from warnings import catch_warnings, simplefilter
 from typing import BinaryIO, Iterable, Iterator, Sequence
 
 import numpy as np
@@ -95,13 +97,31 @@ class _Spec:
         return f"expected {counts} numeric columns ({self.layout})"
 
 
-@dataclass(frozen=True)
 class _Where:
-    """Where the data rows of a file came from: file name, 1-based line numbers, raw lines."""
+    """Where the data rows of a file came from: file name, 1-based line numbers, raw lines.
 
-    source: str
-    numbers: list[int]
-    raws: list[bytes]
+    Only an error or a warning needs the lines: from the file's bytes they are found the
+    first time they are asked for.
+    """
+
+    def __init__(self, source: str, blob: bytes, lines: tuple[list[int], list[bytes]] | None = None) -> None:
+        self.source = source
+        self._blob = blob
+        self._lines = lines
+
+    def _found(self) -> tuple[list[int], list[bytes]]:
+        if self._lines is None:
+            _, numbers, raws = _data_lines(self._blob)
+            self._lines = (numbers, raws)
+        return self._lines
+
+    @property
+    def numbers(self) -> list[int]:
+        return self._found()[0]
+
+    @property
+    def raws(self) -> list[bytes]:
+        return self._found()[1]
 
     def fail(self, row: int, message: str) -> InputFormatError:
         return InputFormatError(message, self.source, self.numbers[row], self.raws[row])
@@ -165,6 +185,26 @@ def _first_bad_token(rows: list[list[bytes]], spec: _Spec, where: _Where) -> Inp
     raise AssertionError("no bad token found")
 
 
+def _fast_values(blob: bytes, spec: _Spec) -> np.ndarray | None:
+    """The table by numpy's C reader (about 4x faster), or None where the careful path
+    must decide: non-ASCII bytes, ``_`` (which float() accepts), ``#`` inside a line, an
+    unexpected column count, a token that is not a number, no data."""
+    body = blob
+    if b"#" in blob:
+        body = b"\n".join(line for line in blob.split(b"\n") if not line.lstrip().startswith(b"#"))
+    if not body.isascii() or b"_" in body or b"#" in body:
+        return None
+    try:
+        with catch_warnings():
+            simplefilter("ignore")                          # "input contained no data"
+            values = np.loadtxt(io.BytesIO(body), dtype=float, ndmin=2, comments=None)
+    except ValueError:
+        return None
+    if values.shape[0] == 0 or values.shape[1] not in spec.counts:
+        return None
+    return values
+
+
 def _read_table(path: PathLike, spec: _Spec) -> _Table:
     source = os.fspath(path)
     try:
@@ -172,8 +212,11 @@ def _read_table(path: PathLike, spec: _Spec) -> _Table:
             blob = fh.read()
     except OSError as e:
         raise InputFormatError(f"cannot read file: {e.strerror}", source) from None
+    values = _fast_values(blob, spec)
+    if values is not None:
+        return _Table(_Where(source, blob), values)
     rows, numbers, raws = _data_lines(blob)
-    where = _Where(source, numbers, raws)
+    where = _Where(source, blob, (numbers, raws))
     ncols = _check_counts(rows, spec, where)
     try:
         values = np.array(rows, dtype=float).reshape(len(rows), ncols)

@@ -85,6 +85,28 @@ def test_imu_optional_columns_comments_blank_lines_and_crlf(tmp_path: Path) -> N
     assert next(imu.samples()).mag[2] == pytest.approx(45e-6)
 
 
+def test_imu_fast_reader_gives_the_careful_readers_bits(tmp_path: Path, monkeypatch) -> None:
+    """numpy's C reader takes the plain files; what it could read otherwise goes the careful way."""
+    from seapath.io import textfiles
+    rng = np.random.default_rng(3)
+    rows = [f"{1 + 0.005 * i:.6f} " + " ".join(f"{x:.9e}" for x in rng.normal(size=10)) for i in range(300)]
+    text = "# scenario=x columns: t dtheta_x ...\r\n" + "\r\n".join(rows[:150]) + "\n  # mid\n\n" + "\n".join(rows[150:])
+    path = write(tmp_path, text)
+    assert textfiles._fast_values(path.read_bytes(), textfiles._IMU_SPEC) is not None
+    fast = read_imu(path)
+    monkeypatch.setattr(textfiles, "_fast_values", lambda blob, spec: None)
+    careful = read_imu(path)
+    for name in ("t", "dtheta", "dv", "temperature", "mag"):
+        assert np.array_equal(getattr(fast, name), getattr(careful, name)), name
+    monkeypatch.undo()
+    # float() and numpy's parser differ on these, or the careful path has the message
+    for odd in (IMU7 + "243261.749\xa01 2 3 4 5 6\n", IMU7 + "243261.749 1 2 3 4 5 6 # x\n",
+                IMU7 + "243261.749 1 2 3 4 1_0 6\n"):
+        assert textfiles._fast_values(odd.encode("latin-1"), textfiles._IMU_SPEC) is None
+    err = error_of(read_imu, write(tmp_path, IMU7 + "243261.749 \xa01 2 3 4 5 6\n", "nbsp.txt"))
+    assert err.line == 2 and "expected a number" in str(err)
+
+
 def test_imu_wrong_column_count(tmp_path: Path) -> None:
     path = write(tmp_path, "# t ...\n" + IMU7 + "243261.749 1 2 3 4\n")
     err = error_of(read_imu, path)
