@@ -321,9 +321,7 @@ def _tokens(frame: Frame, route: Route) -> list[str]:
     if not route.pynmea2:
         return frame.body.split(",")[1:]
     try:
-        msg = pynmea2.parse(frame.text, check=True)
-    except pynmea2.ChecksumError as e:
-        raise Reject(Reason.BAD_CHECKSUM, f"pynmea2: {e.args[0][0]}") from None
+        msg = pynmea2.parse(frame.start + frame.body)     # the checksum: verified by unframe
     except pynmea2.ParseError as e:
         raise Reject(Reason.GARBLED, f"pynmea2: {e.args[0][0]}") from None
     data = list(msg.data)
