@@ -22,6 +22,8 @@ class Run:
     truth: TruthBlock
     wall_s: float            # processor time only (simulation excluded)
     processor: Processor
+    sensor_truth: Any = None           # the simulator's drawn constant IMU errors (SensorTruth)
+    accel_bias: np.ndarray | None = None   # (N, 3) the true accelerometer bias at the solution epochs [m/s^2]
 
     def errors_deg(self) -> dict[str, np.ndarray]:
         s, tr = self.solution, self.truth
@@ -48,7 +50,7 @@ def run_scenario(scenario: Scenario | str, duration_s: float, aiding: set[str], 
     cfg = cfg or installation_config(scn)
     proc = Processor(cfg, None, aiding)
     dec, asm = NmeaDecoder(), NmeaGnssAssembler()
-    sols, truths, wall = [], [], 0.0
+    sols, truths, biases, wall = [], [], [], 0.0
     t_end = sim.t_s + duration_s
     while sim.t_s < t_end - 1e-9:
         b = sim.next_block(min(block_s, t_end - sim.t_s))
@@ -59,7 +61,9 @@ def run_scenario(scenario: Scenario | str, duration_s: float, aiding: set[str], 
         sols.append(proc.push(ImuArrays(b.t, b.dtheta, b.dv, b.temperature, b.mag), events))
         wall += time.perf_counter() - t0
         truths.append(b.truth)
-    return Run(SolutionBlock.concat(sols), TruthBlock.concatenate(truths), wall, proc)
+        biases.append(b.accel_bias)
+    return Run(SolutionBlock.concat(sols), TruthBlock.concatenate(truths), wall, proc, sim.sensor_truth,
+               np.concatenate(biases) if biases else np.zeros((0, 3)))
 
 
 def rms(x: np.ndarray) -> float:

@@ -17,7 +17,9 @@ aided position (the output blends onto it: ``seapath.fusion.navigator``).
 
 One seed is one draw of the IMU's residual biases, misalignments and noise: the
 accuracy cases are also run on ``--spread-seeds``, and the table after the
-main one gives per seed and over all seeds (the RMS of the per-seed RMS).
+main one gives per seed and over all seeds (the RMS of the per-seed RMS), with
+the mean roll and pitch errors beside the tilt that the drawn accelerometer bias
+and misalignment make unobservable on a straight course (:func:`tilt_floor_deg`).
 """
 from __future__ import annotations
 
@@ -48,13 +50,35 @@ def score(run, settle: float) -> dict:
     m = t >= t[0] + settle
     st = run.processor.gnss.stats() if run.processor.gnss is not None else {}
     dv = run.solution.vel_n[m] - run.truth.vel_n[m]
+    floor_roll, floor_pitch = tilt_floor_deg(run, m)
     return {"roll_rms": rms(e["roll"][m]), "pitch_rms": rms(e["pitch"][m]), "heading_rms": rms(e["heading"][m]),
+            "roll_mean": float(np.nanmean(e["roll"][m])), "pitch_mean": float(np.nanmean(e["pitch"][m])),
+            "tilt_floor_roll": floor_roll, "tilt_floor_pitch": floor_pitch,
             "velocity_horizontal_rms_mps": rms(np.hypot(dv[:, 0], dv[:, 1])), "velocity_down_rms_mps": rms(dv[:, 2]),
             "roll_max": maxabs(e["roll"][m]), "pitch_max": maxabs(e["pitch"][m]),
             **extra_errors(run, m),
             "update_ms_median": st.get("update_ms_median"), "update_ms_p99": st.get("update_ms_p99"),
             "update_ms_max": st.get("update_ms_max"), "fixes_rejected": st.get("fixes_rejected"),
             "restarts": st.get("restarts", 0.0), "processor_realtime_factor": (t[-1] - t[0]) / run.wall_s}
+
+
+G0 = 9.80665
+
+
+def tilt_floor_deg(run: Run, m: np.ndarray) -> tuple[float, float]:
+    """The roll and pitch error [deg] that GNSS cannot take out on a straight course.
+
+    Level, the accelerometer triad reads ``C_sb f + b`` for ``f = (0, 0, -g)``: its
+    misalignment and its bias (the drawn truth, averaged over the scored epochs) put a
+    horizontal specific force on body x and y that cannot be told from a tilt until
+    the heading changes. To first order that is a pitch error ``df_x / g`` (bow up) and
+    a roll error ``-df_y / g`` (starboard down). Context for the per-seed attitude
+    RMS: an estimator at the limit of what a straight course allows shows these
+    mean errors, whatever it is.
+    """
+    f = np.array([0.0, 0.0, -G0])
+    df = run.sensor_truth.accel.C_sb @ f - f + np.mean(run.accel_bias[m], axis=0)
+    return float(np.degrees(-df[1] / G0)), float(np.degrees(df[0] / G0))
 
 
 def output_steps_m(run: Run) -> np.ndarray:
@@ -107,9 +131,9 @@ def outage_case(duration: float, settle: float, seed: int) -> dict:
 def replay_speed(duration: float, seed: int) -> dict:
     """Whole-replay real-time factor: files in, solution CSV out, smoother inline.
 
-    Measured twice: :func:`run_replay` in this process (reading, processing,
-    writing), and the command ``seapath replay`` in a child process, timed from
-    start to exit (interpreter start and imports included).
+    Measured twice: :func:`run_replay` in this process (reading the files,
+    processing, writing: its ``wall_s``), and the command ``seapath replay`` in a
+    child process, timed from start to exit (interpreter start and imports included).
     """
     with tempfile.TemporaryDirectory() as d:
         info = dataset.write_dataset(d, "transit", duration, seed=seed)
@@ -128,7 +152,8 @@ def replay_speed(duration: float, seed: int) -> dict:
 
 
 SPREAD_CASES = ("transit, GNSS + HDT", "transit, GNSS only", "circle, GNSS only")
-SPREAD_QUANTITIES = ("roll_rms", "pitch_rms", "heading_rms", "horizontal_rms_m")
+SPREAD_QUANTITIES = ("roll_rms", "pitch_rms", "heading_rms", "horizontal_rms_m", "roll_mean", "pitch_mean",
+                     "tilt_floor_roll", "tilt_floor_pitch")
 
 
 def main() -> None:
@@ -187,12 +212,15 @@ def main() -> None:
           f"first estimate with a fix on) against the fix's 1-sigma {outage['fix_sigma_h_m']:.2f} m (target: below "
           f"it), within that sigma of the aided position after {outage['converged_after_s']:.1f} s")
     if spread_seeds:
-        print(f"per seed (IMU biases, misalignments, noise drawn anew), and over seeds {a.seed},{a.spread_seeds}:")
-        print(f"{'case':24s} {'seed':>5s} {'roll':>7s} {'pitch':>7s} {'heading':>8s} {'horiz m':>8s}")
+        print(f"per seed (IMU biases, misalignments, noise drawn anew), and over seeds {a.seed},{a.spread_seeds}; "
+              f"mean roll/pitch error against the straight-course floor of the drawn accelerometer errors:")
+        print(f"{'case':24s} {'seed':>5s} {'roll':>7s} {'pitch':>7s} {'heading':>8s} {'horiz m':>8s}"
+              f" {'mean r':>7s} {'mean p':>7s} {'floor r':>7s} {'floor p':>7s}")
         for name, sp in spread.items():
             for seed, v in [*sp["seeds"].items(), ("all", sp["rms_over_seeds"])]:
                 print(f"{name:24s} {seed:>5s} {v['roll_rms']:7.4f} {v['pitch_rms']:7.4f} {v['heading_rms']:8.4f} "
-                      f"{v['horizontal_rms_m']:8.3f}")
+                      f"{v['horizontal_rms_m']:8.3f} {v['roll_mean']:+7.4f} {v['pitch_mean']:+7.4f} "
+                      f"{v['tilt_floor_roll']:+7.4f} {v['tilt_floor_pitch']:+7.4f}")
     print(f"outliers: position RMS {worse * 100:+.1f} % against clean (target <= +10 %)")
     print(f"whole replay (files in, CSV out): {speed['replay_realtime_factor']:.0f}x real time "
           f"({speed['wall_s']:.1f} s for {speed['duration_s']:.0f} s; target 100x); 'seapath replay' command "

@@ -44,7 +44,7 @@ class ReplayInputs:
 class ReplayReport:
     samples: int = 0
     duration_s: float = 0.0
-    wall_s: float = 0.0
+    wall_s: float = 0.0                  # from the start of reading the inputs to the last file written
     aiding_used: tuple[str, ...] = ()
     aiding_notes: list[str] = field(default_factory=list)
     nmea_counts: dict[str, int] = field(default_factory=dict)
@@ -160,6 +160,7 @@ def run_replay(inputs: ReplayInputs, solution_path: str | Path, cfg: config_mod.
     ``pipeline`` (see :func:`use_pipeline`): heave, motion and the CSV in a second
     process, the same bytes as in this one.
     """
+    start = time.perf_counter()                  # wall_s: files read, processed and written
     cfg = cfg or config_mod.Config()
     if lever_arm_antenna is not None:
         cfg = replace(cfg, vessel=replace(cfg.vessel, lever_arm_imu_to_antenna_m=tuple(lever_arm_antenna)))
@@ -179,7 +180,6 @@ def run_replay(inputs: ReplayInputs, solution_path: str | Path, cfg: config_mod.
                               warnings=list(imu.warnings) + warnings, pipelined=staged)
         for note in report.aiding_notes:
             log.info(note)
-        start = time.perf_counter()
         _feed(proc, imu, events, out, health.sensor_time_health(
             sorted(used & {"gnss", "heading", "speedlog"}), lambda: proc.snapshot.t, health.rules(cfg.health)),
             progress, on_block)
