@@ -325,7 +325,8 @@ class GnssSmoother:
         self.k = 0
         self.t_state = self.t_imu if self.t_imu > -math.inf else ep.t
         self.times[0] = self.t_state
-        self._update(graph, values, {X(0): self.t_state, V(0): self.t_state, B(0): self.t_state})
+        s0 = self._stamp(self.t_state)
+        self._update(graph, values, {X(0): s0, V(0): s0, B(0): s0})
         self.nav = gtsam.NavState(pose.rotation(), pose.translation(), v0)
         self.pim = gtsam.PreintegratedImuMeasurements(self._params(fix.lat, fix.lon, fix.h), self.bias)
         self.last_fix_t = ep.t
@@ -360,7 +361,8 @@ class GnssSmoother:
             self.counters["coast_states"] += 1
             if self.cfg.coast_tilt_factor:
                 self._add_tilt_factor(graph, j, pred, t_j)
-        stamps = {X(j): t_j, V(j): t_j, B(j): t_j}
+        s_j = self._stamp(t_j)
+        stamps = {X(j): s_j, V(j): s_j, B(j): s_j}
         if self.rejected_in_row >= self.cfg.max_rejected_fixes:
             self.counters["divergence_restarts"] = self.counters.get("divergence_restarts", 0) + 1
             self._restart(keep_attitude=False)
@@ -504,6 +506,17 @@ class GnssSmoother:
         graph.add(gtsam.AttitudeFactorPose3(X(j), gtsam.Unit3(down_n0), gtsam.noiseModel.Isotropic.Sigma(2, sig),
                                             gtsam.Unit3(down_b)))
         self.counters["tilt_factors"] = self.counters.get("tilt_factors", 0) + 1
+
+    def _stamp(self, t: float) -> float:
+        """A state's time stamp for the fixed lag: the start of its ``marginalize_every_s`` slot.
+
+        The smoother marginalises the keys older than the lag at each update, and that
+        is most of an update's cost; with the states of one slot stamped alike they leave
+        the window together, once per slot (the window holds ``lag_s`` to ``lag_s`` plus
+        one slot).
+        """
+        g = self.cfg.marginalize_every_s
+        return math.floor(t / g) * g if g > 0.0 else t
 
     def _update(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, stamps: dict) -> bool:
         t0 = time.perf_counter()

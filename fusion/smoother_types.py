@@ -21,6 +21,7 @@ class SmootherConfig:
 
     lever_imu_to_antenna_b: tuple[float, float, float] = (0.0, 0.0, 0.0)
     lag_s: float = 5.0                                 # 5 s and 10 s give the same online accuracy here
+    marginalize_every_s: float = 1.0                  # states leave the window in groups of this span (0: each alone)
     gyro_noise_rad_sqrt_s: float = 0.15 * DEG / 60.0 * 1.5
     accel_noise_mps_sqrt_s: float = 0.05 / 60.0 * 1.5
     gyro_bias_rw_rad_s_sqrt_s: float = 0.003 * DEG / math.sqrt(300.0)

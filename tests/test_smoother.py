@@ -123,3 +123,23 @@ def test_a_window_cholesky_refuses_stays_on_qr(monkeypatch):
     # tried at the 25th state, then at the 125th and 625th (four times as late each time)
     assert sm.counters["cholesky_refused"] == 2 and sm.counters.get("restarts", 0) == 0
     assert sm.counters["states"] > 240 and "test" in sm.last_error
+
+
+def test_states_leave_the_window_a_second_at_a_time(monkeypatch):
+    """Stamped by the second they fall in, the states are marginalised in groups (an update's
+    main cost, once a second instead of at every state), with the output of one by one."""
+    one_by_one = _transit_with(monkeypatch, 60, marginalize_every_s=0.0)
+    grouped = _transit_with(monkeypatch, 60, marginalize_every_s=1.0)
+    sm = grouped.processor.gnss.link.sm
+    stamps = np.array(sorted(set(sm._smoother.timestamps().values())))
+    assert np.all(stamps == np.floor(stamps))                     # whole seconds
+    lag = sm.cfg.lag_s
+    assert lag <= stamps[-1] - stamps[0] <= lag + 1.0             # the window: the lag plus at most a slot
+    single = one_by_one.processor.gnss.link.sm._smoother.timestamps().values()
+    assert len(set(single)) > 4 * len(stamps)                     # one stamp per state (5 Hz) without grouping
+    m = grouped.solution.t > 20
+    for k in ("roll", "pitch"):
+        assert np.max(np.abs(grouped.errors_deg()[k][m] - one_by_one.errors_deg()[k][m])) < 2e-3
+    assert np.max(np.abs(grouped.errors_deg()["heading"][m] - one_by_one.errors_deg()["heading"][m])) < 0.07
+    assert np.max(np.abs(_horizontal(grouped)[m] - _horizontal(one_by_one)[m])) < 0.02
+    assert grouped.processor.gnss.stats().get("restarts", 0) == 0
