@@ -112,40 +112,14 @@ class GnssSmoother:
         self._C_ne0 = np.eye(3)
 
     # ------------------------------------------------------------------ set-up
-    def _new_smoother(self, factorization: str = "QR") -> gtsam.IncrementalFixedLagSmoother:
+    def _new_smoother(self) -> gtsam.IncrementalFixedLagSmoother:
         prm = gtsam.ISAM2Params()
         prm.findUnusedFactorSlots = True                 # P2
         prm.relinearizeSkip = 10
         prm.setRelinearizeThreshold(0.1)
         prm.enablePartialRelinearizationCheck = True
-        prm.setFactorization(factorization)              # P1: Cholesky rejects the early, ill-conditioned system
-        self.factorization, self._states_here = factorization, 0
-        self._cholesky_at = self.cfg.cholesky_after_states
+        prm.setFactorization("QR")                       # P1: Cholesky rejects the early, ill-conditioned system
         return gtsam.IncrementalFixedLagSmoother(self.cfg.lag_s, prm)
-
-    def _to_cholesky(self) -> None:
-        """The window so far, factors (marginals of the states gone included), estimate and
-        time stamps, in a new smoother on Cholesky; the QR one is kept if that fails.
-
-        QR copes with the start (the heading prior of an unknown heading, biases not yet
-        seen: P1), Cholesky with the settled window at about 3/4 of the cost per update.
-        """
-        old = self._smoother
-        factors, graph = old.getFactors(), gtsam.NonlinearFactorGraph()
-        for i in range(factors.size()):
-            if factors.exists(i):                        # P2: freed slots are empty
-                graph.push_back(factors.at(i))
-        states_here, at = self._states_here, self._cholesky_at
-        new = self._new_smoother("CHOLESKY")
-        try:
-            new.update(graph, old.calculateEstimate(), old.timestamps())
-        except (RuntimeError, IndexError) as e:          # P4: stay on QR, try again four times as late
-            self.counters["cholesky_refused"] = self.counters.get("cholesky_refused", 0) + 1
-            self.last_error = f"{type(e).__name__}: {e}"
-            self.factorization, self._states_here, self._cholesky_at = "QR", states_here, at + 4 * max(at, 1)
-            return
-        self._smoother, self._states_here = new, states_here
-        self.counters["cholesky_rebuilds"] = self.counters.get("cholesky_rebuilds", 0) + 1
 
     def set_initial_attitude(self, C_nb: Array, sigma_tilt_rad: float, sigma_heading_rad: float) -> None:
         """Attitude prior for the first state (from the MRU's levelling and heading)."""
@@ -373,9 +347,6 @@ class GnssSmoother:
         self.k, self.t_state = j, t_j
         self.times[j] = t_j
         self.counters["states"] += 1
-        self._states_here += 1
-        if self.factorization == "QR" and 0 < self.cfg.cholesky_after_states and self._cholesky_at <= self._states_here:
-            self._to_cholesky()
         try:
             est = self._estimate(j)
         except RuntimeError as e:                       # P4: ISAM2 can find the system indeterminate here too

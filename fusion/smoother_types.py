@@ -26,9 +26,7 @@ class SmootherConfig:
     accel_noise_mps_sqrt_s: float = 0.05 / 60.0 * 1.5
     gyro_bias_rw_rad_s_sqrt_s: float = 0.003 * DEG / math.sqrt(300.0)
     accel_bias_rw_mps2_sqrt_s: float = 0.05e-3 * 9.81 / math.sqrt(300.0)
-    integration_sigma: float = 1e-2                  # P1: a numerical floor on the position chain, 4.5 mm per
-                                                      # 0.2 s state (the VRW's is 0.07 mm); 1e-3 left the window too
-                                                      # ill-conditioned for Cholesky (see cholesky_after_states)
+    integration_sigma: float = 1e-3                  # P1: covariance >= 1e-6 keeps ImuFactor determinate
     prior_tilt_rad: float = 2.0 * DEG
     prior_velocity_mps: float = 1.0
     prior_accel_bias_mps2: float = 0.5e-3 * 9.81       # the factory residual (P13: tilt and bias trade off)
@@ -52,10 +50,6 @@ class SmootherConfig:
                                                       # the MRU's own sigma is the smoother's right after a reset
     max_rejected_fixes: int = 10                      # in a row: the estimate has diverged, restart from GNSS
     warmup_states: int = 25
-    cholesky_after_states: int = 25                   # a smoother starts on QR (P1: the first states, heading still
-                                                      # unknown, defeat Cholesky) and is rebuilt on Cholesky after
-                                                      # this many states: the same window, updates about 25 % cheaper;
-                                                      # 0: QR throughout
 
 
 @dataclass(frozen=True)

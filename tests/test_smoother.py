@@ -82,49 +82,6 @@ def _transit_with(monkeypatch, seconds: float, **smoother):
     return run_scenario("transit", seconds, {"gnss"})
 
 
-def test_the_settled_window_moves_to_cholesky_with_the_estimate_qr_gives(monkeypatch):
-    """P1: the first states (heading still unknown) defeat Cholesky; from the 25th the window is
-    rebuilt on it, and the output is the one QR throughout gives."""
-    qr = _transit_with(monkeypatch, 60, cholesky_after_states=0)
-    ch = _transit_with(monkeypatch, 60, cholesky_after_states=25)
-    assert qr.processor.gnss.link.sm.factorization == "QR"
-    sm = ch.processor.gnss.link.sm
-    assert sm.factorization == "CHOLESKY" and sm.counters["cholesky_rebuilds"] == 1
-    st = ch.processor.gnss.stats()
-    assert st.get("restarts", 0) == 0 and st["smoother_errors"] == 0 and st["states"] > 240
-    m = ch.solution.t > 20
-    for k in ("roll", "pitch"):
-        assert np.max(np.abs(ch.errors_deg()[k][m] - qr.errors_deg()[k][m])) < 2e-3
-    # the heading is not settled yet (0.7 deg RMS after 60 s GNSS only): the two agree to 1/10 of that
-    assert np.max(np.abs(ch.errors_deg()["heading"][m] - qr.errors_deg()["heading"][m])) < 0.07
-    assert np.max(np.abs(_horizontal(ch)[m] - _horizontal(qr)[m])) < 0.02
-
-
-def test_a_window_cholesky_refuses_stays_on_qr(monkeypatch):
-    import gtsam
-    from seapath.fusion import smoother as smoother_mod
-
-    class Refusing:
-        def __init__(self, real):
-            self.real = real
-
-        def update(self, *a):
-            raise RuntimeError("Indeterminant linear system (test)")
-
-        def __getattr__(self, name):
-            return getattr(self.real, name)
-
-    new = smoother_mod.GnssSmoother._new_smoother
-    monkeypatch.setattr(smoother_mod.GnssSmoother, "_new_smoother",
-                        lambda self, f="QR": new(self, f) if f == "QR" else Refusing(new(self, f)))
-    run = _transit_with(monkeypatch, 60, cholesky_after_states=25)
-    sm = run.processor.gnss.link.sm
-    assert sm.factorization == "QR" and isinstance(sm._smoother, gtsam.IncrementalFixedLagSmoother)
-    # tried at the 25th state, then at the 125th and 625th (four times as late each time)
-    assert sm.counters["cholesky_refused"] == 2 and sm.counters.get("restarts", 0) == 0
-    assert sm.counters["states"] > 240 and "test" in sm.last_error
-
-
 def test_states_leave_the_window_a_second_at_a_time(monkeypatch):
     """Stamped by the second they fall in, the states are marginalised in groups (an update's
     main cost, once a second instead of at every state), with the output of one by one."""
