@@ -201,7 +201,7 @@ class Processor:
     """MRU core + heave + position tracker, fed in time order (see module doc)."""
 
     def __init__(self, cfg: config_mod.Config, calibration: Any = None,
-                 aiding: Iterable[str] | None = None, smoother: str = "inline") -> None:
+                 aiding: Iterable[str] | None = None, smoother: str = "inline", motion_here: bool = True) -> None:
         self.cfg = cfg
         self.aiding = frozenset(AIDING if aiding is None else aiding)
         unknown = self.aiding - set(AIDING)
@@ -213,8 +213,9 @@ class Processor:
                        use_speedlog=mcfg.use_speedlog and "speedlog" in self.aiding,
                        use_magnetometer=mcfg.use_magnetometer and "magnetic" in self.aiding)
         self.mru = Mru(mcfg)
-        self.chain = MotionChain(cfg)
-        self.heave, self.motion = self.chain.heave, self.chain.motion
+        # the downstream chain, built now (the daemon's first sample must not wait for it) unless a
+        # replay worker runs it (motion_here False, then export_motion): see the chain property
+        self._chain: MotionChain | None = MotionChain(cfg) if motion_here else None
         self.nav = PositionTracker(tuple(cfg.vessel.lever_arm_imu_to_antenna_m), cfg.aiding.gnss_timeout_s,
                                    cfg.aiding.dead_reckoning_limit_s)
         self.nav.geoid_sep_m = cfg.aiding.geoid_separation_m
@@ -270,6 +271,22 @@ class Processor:
             self._pending.append((float(ev.t), self._seq, ev))
             self._seq += 1
         self._pending.sort(key=lambda x: (x[0], x[1]))
+
+    @property
+    def chain(self) -> MotionChain:
+        """Heave and the points downstream; a replay that leaves them to its worker
+        (``motion_here`` False, :meth:`export_motion`) builds none here (0.1 s of filter design)."""
+        if self._chain is None:
+            self._chain = MotionChain(self.cfg)
+        return self._chain
+
+    @property
+    def heave(self) -> RealtimeHeave:
+        return self.chain.heave
+
+    @property
+    def motion(self) -> MotionPoints:
+        return self.chain.motion
 
     def export_motion(self) -> None:
         """From now on leave the downstream chain (:class:`MotionChain`) to the caller.
@@ -476,7 +493,7 @@ class Processor:
         s.sigma_h, s.quality, s.status = float(b.sigma_h[-1]), int(b.quality[-1]), b.status[-1]
         s.heading_known = self.mru.heading_known
         s.heading_aided = self.mru.heading_known and self.mru._heading_aided()
-        s.heave_settled = bool(getattr(self.heave, "settled", False))
+        s.heave_settled = self._chain is not None and bool(getattr(self._chain.heave, "settled", False))
         s.geoid_sep_m = self.nav.geoid_sep_m
         s.nsat, s.hdop = self.nav.nsat, self.nav.hdop
         s.utc = s.t + self.utc_offset
