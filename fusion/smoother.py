@@ -98,6 +98,8 @@ class GnssSmoother:
         self._lagged: SmootherEstimate | None = None
         self.last_error = ""
         self._last_fix_epoch = -math.inf
+        self._last_coast_t = -math.inf               # the last coasting state (see _stamp)
+        self._last_stamp = -math.inf
         self.rejected_in_row = 0
         self._tilt: tuple[float, Array, float] | None = None
         self._cov_cache: dict[bool, tuple[Array | None, Array | None]] = {}
@@ -333,6 +335,7 @@ class GnssSmoother:
         self._add_heading_factors(graph, ep, j, R, t_j, C_n0_n)
         if t_j - self.last_fix_t > 2.0:
             self.counters["coast_states"] += 1
+            self._last_coast_t = t_j
             if self.cfg.coast_tilt_factor:
                 self._add_tilt_factor(graph, j, pred, t_j)
         s_j = self._stamp(t_j)
@@ -377,6 +380,7 @@ class GnssSmoother:
             self._initial_attitude = (C_nb, 1.0 * DEG, 2.0 * DEG)
         self._smoother = self._new_smoother()
         self.k, self.pim, self.nav, self.times, self._lagged = -1, None, None, {}, None
+        self._last_stamp = -math.inf
         self.t_state = -math.inf
 
     def _pos_sigma(self, fix: GnssFix) -> Array:
@@ -484,10 +488,18 @@ class GnssSmoother:
         The smoother marginalises the keys older than the lag at each update, and that
         is most of an update's cost; with the states of one slot stamped alike they leave
         the window together, once per slot (the window holds ``lag_s`` to ``lag_s`` plus
-        one slot).
+        one slot). Not while the states of a GNSS outage and of the return from it are in
+        the window: the estimate still moves by metres there, and a slot's states leaving
+        at once, each linearised where it was, step the output by up to 0.15 m where one
+        at a time gives 0.09 m (``tests/test_outage_recovery.py``). Stamps never decrease.
         """
         g = self.cfg.marginalize_every_s
-        return math.floor(t / g) * g if g > 0.0 else t
+        if g <= 0.0 or t - self._last_coast_t <= self.cfg.lag_s + 2.0 * g:
+            stamp = t
+        else:
+            stamp = max(math.floor(t / g) * g, self._last_stamp)
+        self._last_stamp = stamp
+        return stamp
 
     def _update(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, stamps: dict) -> bool:
         t0 = time.perf_counter()
