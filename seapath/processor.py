@@ -201,7 +201,13 @@ class Processor:
     """MRU core + heave + position tracker, fed in time order (see module doc)."""
 
     def __init__(self, cfg: config_mod.Config, calibration: Any = None,
-                 aiding: Iterable[str] | None = None, smoother: str = "inline", motion_here: bool = True) -> None:
+                 aiding: Iterable[str] | None = None, smoother: str = "inline", export_motion: bool = False) -> None:
+        """``export_motion``: leave the downstream chain (:class:`MotionChain`) to the caller.
+        Blocks then leave :meth:`push` with ``heave``/``heave_rate`` NaN and ``motion`` None;
+        :meth:`take_motion_inputs` gives, per segment, what the chain needs beyond the block's
+        columns (``seapath.pipeline`` runs it in a second process), and none is built here
+        (0.1 s of filter design). Nothing in the chain feeds back, so the MRU, navigator and
+        smoother are unchanged."""
         self.cfg = cfg
         self.aiding = frozenset(AIDING if aiding is None else aiding)
         unknown = self.aiding - set(AIDING)
@@ -213,9 +219,8 @@ class Processor:
                        use_speedlog=mcfg.use_speedlog and "speedlog" in self.aiding,
                        use_magnetometer=mcfg.use_magnetometer and "magnetic" in self.aiding)
         self.mru = Mru(mcfg)
-        # the downstream chain, built now (the daemon's first sample must not wait for it) unless a
-        # replay worker runs it (motion_here False, then export_motion): see the chain property
-        self._chain: MotionChain | None = MotionChain(cfg) if motion_here else None
+        # the downstream chain, built now (the daemon's first sample must not wait for it) unless exported
+        self._chain: MotionChain | None = None if export_motion else MotionChain(cfg)
         self.nav = PositionTracker(tuple(cfg.vessel.lever_arm_imu_to_antenna_m), cfg.aiding.gnss_timeout_s,
                                    cfg.aiding.dead_reckoning_limit_s)
         self.nav.geoid_sep_m = cfg.aiding.geoid_separation_m
@@ -235,7 +240,7 @@ class Processor:
         self.defer_motion = False      # the daemon: finish() completes each segment after its telegrams
         self._unfinished: tuple[SolutionBlock, tuple] | None = None
         self._to_smoother_imu: tuple[Array, Any] | None = None   # the last segment's increments, not yet handed over
-        self._exported: list[MotionInputs] | None = None   # export_motion(): the chain runs elsewhere
+        self._exported: list[MotionInputs] | None = [] if export_motion else None   # the chain runs elsewhere
         self.gnss: GnssAiding | None = None
         if "gnss" in self.aiding and cfg.smoother.enabled and smoother != "off":
             self.gnss = GnssAiding(make_link(GnssAiding.config(cfg), smoother, config_mod.smoother_cpus(cfg)),
@@ -274,8 +279,7 @@ class Processor:
 
     @property
     def chain(self) -> MotionChain:
-        """Heave and the points downstream; a replay that leaves them to its worker
-        (``motion_here`` False, :meth:`export_motion`) builds none here (0.1 s of filter design)."""
+        """Heave and the points downstream (built on first use when exported)."""
         if self._chain is None:
             self._chain = MotionChain(self.cfg)
         return self._chain
@@ -288,18 +292,8 @@ class Processor:
     def motion(self) -> MotionPoints:
         return self.chain.motion
 
-    def export_motion(self) -> None:
-        """From now on leave the downstream chain (:class:`MotionChain`) to the caller.
-
-        Blocks leave :meth:`push` with ``heave``/``heave_rate`` NaN and ``motion``
-        None; :meth:`take_motion_inputs` gives, per segment, what the chain needs
-        beyond the block's columns (``seapath.pipeline`` runs it in a second process).
-        Nothing in the chain feeds back, so the MRU, navigator and smoother are unchanged.
-        """
-        self._exported = []
-
     def take_motion_inputs(self) -> list[MotionInputs]:
-        """The segments processed since the last call, in order (:meth:`export_motion`)."""
+        """The segments processed since the last call, in order (``export_motion``)."""
         if self._exported is None:
             return []
         out, self._exported = self._exported, []

@@ -172,9 +172,7 @@ def run_replay(inputs: ReplayInputs, solution_path: str | Path, cfg: config_mod.
     calibration = calfile.load_calibration(cal_path) if cal_path else None
     staged = use_pipeline(pipeline, len(imu), on_block)
     with (SolutionStage(cfg, solution_path) if staged else SolutionWriter(solution_path)) as out:
-        proc = Processor(cfg, calibration, used, motion_here=not staged)
-        if staged:
-            proc.export_motion()
+        proc = Processor(cfg, calibration, used, export_motion=staged)
         report = ReplayReport(samples=len(imu), aiding_used=tuple(sorted(used)),
                               aiding_notes=aiding_notes(used, aiding, provided), nmea_counts=counts,
                               warnings=list(imu.warnings) + warnings, pipelined=staged)
