@@ -39,6 +39,7 @@ from seapath.fusion import earth
 from seapath.replay import ReplayInputs, run_replay
 from seapath.sim import dataset
 from seapath.sim.scenarios import override
+from seapath.sim.sensors import G0
 
 RESULTS = Path(__file__).resolve().parent / "results"
 OUTAGE = (300.0, 360.0)
@@ -60,9 +61,6 @@ def score(run, settle: float) -> dict:
             "update_ms_median": st.get("update_ms_median"), "update_ms_p99": st.get("update_ms_p99"),
             "update_ms_max": st.get("update_ms_max"), "fixes_rejected": st.get("fixes_rejected"),
             "restarts": st.get("restarts", 0.0), "processor_realtime_factor": (t[-1] - t[0]) / run.wall_s}
-
-
-G0 = 9.80665
 
 
 def tilt_floor_deg(run: Run, m: np.ndarray) -> tuple[float, float]:
