@@ -39,7 +39,6 @@ inside a Python loop at 200 Hz, where numpy's per-call overhead dominates.
 from __future__ import annotations
 
 import math
-from typing import Any
 
 Vec = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
@@ -119,8 +118,9 @@ def sculling_dv(dtheta: Vec, dv: Vec, dtheta_prev: Vec, dv_prev: Vec) -> Vec:
     )
 
 
-def _coning_sculling(d0: Any, d1: Any, d2: Any, p0: Any, p1: Any, p2: Any, r0: Any, r1: Any, r2: Any,
-                     v0: Any, v1: Any, v2: Any, u0: Any, u1: Any, u2: Any) -> tuple[Any, ...]:
+def _coning_sculling(d0: float, d1: float, d2: float, p0: float, p1: float, p2: float, r0: float, r1: float,
+                     r2: float, v0: float, v1: float, v2: float, u0: float, u1: float,
+                     u2: float) -> tuple[float, float, float, float, float, float]:
     """Eq. (8) ``coning_rotation`` and block 8 ``sculling_dv`` written out (``Mru._run`` inlines it too).
 
     ``d``/``v``: this sample's angle and velocity increments, ``p``/``u`` the previous sample's,
