@@ -119,8 +119,8 @@ def ned_to_lla(p_n: ArrayLike, ref: tuple[float, float, float]) -> tuple[Array, 
 # ---------------------------------------------------------------- one point, on floats
 # The functions above on one point, operation for operation, for the smoother's every state
 # (numpy's many small calls on 0-d arrays cost more than the arithmetic). ``math``'s sin, cos,
-# sqrt and pow give numpy's bits; numpy's SIMD ``arctan2`` and ``hypot`` differ from libm's in
-# the last bit, so those two stay numpy's (pinned in tests/test_smoother_speed_terms.py).
+# sqrt and pow give numpy's bits (pinned in tests/test_smoother_speed_terms.py); numpy's SIMD
+# ``arctan2`` and ``hypot`` differ from libm's in the last bit (see ecef_to_lla_point).
 
 def lla_to_ecef_point(lat: float, lon: float, h: float) -> tuple[float, float, float]:
     """:func:`lla_to_ecef` of one point [m]: the same operations on floats."""
@@ -130,15 +130,20 @@ def lla_to_ecef_point(lat: float, lon: float, h: float) -> tuple[float, float, f
 
 
 def ecef_to_lla_point(x: float, y: float, z: float) -> tuple[float, float, float]:
-    """:func:`ecef_to_lla` of one point (lat, lon, h): the same iteration on floats."""
-    atan2 = np.arctan2                              # numpy's: its bits, not libm's
-    lon = float(atan2(y, x))
-    p = float(np.hypot(x, y))
-    lat = float(atan2(z, p * (1.0 - E2)))
+    """:func:`ecef_to_lla` of one point (lat, lon, h): the same iteration on floats.
+
+    On ``math``'s ``atan2`` and ``hypot`` (numpy's on a float costs 1 us a call, ten
+    calls a point, at every smoother state); they differ from numpy's SIMD ones in the
+    last bit, so the result agrees with :func:`ecef_to_lla` to 1e-15 rad and 1e-7 m.
+    """
+    atan2 = math.atan2
+    lon = atan2(y, x)
+    p = math.hypot(x, y)
+    lat = atan2(z, p * (1.0 - E2))
     for _ in range(6):
         rn = A / math.sqrt(1.0 - E2 * math.sin(lat) ** 2)
         h = p / math.cos(lat) - rn
-        lat = float(atan2(z, p * (1.0 - E2 * rn / (rn + h))))
+        lat = atan2(z, p * (1.0 - E2 * rn / (rn + h)))
     rn = A / math.sqrt(1.0 - E2 * math.sin(lat) ** 2)
     return lat, lon, p / math.cos(lat) - rn
 

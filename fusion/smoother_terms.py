@@ -55,6 +55,8 @@ class RateHistory:
     """The last ``keep`` interval-mean gyro rates and their mid-interval times, as arrays.
 
     Filled a run of samples at a time (:meth:`add`); ``extend`` takes ``(t, w)`` pairs.
+    The times stay increasing (they are searched): rates from before the latest kept
+    one (time went back) replace the history.
     """
 
     def __init__(self, keep: int) -> None:
@@ -65,6 +67,11 @@ class RateHistory:
     def add(self, t_mid: Array, w: Array) -> None:
         """Rates ``w`` (N, 3) [rad/s] centred at ``t_mid`` (N,) [s], appended in order."""
         if t_mid.size:
+            back = np.flatnonzero(t_mid[1:] <= t_mid[:-1])
+            if back.size:                               # time went back inside the run: its last part
+                t_mid, w = t_mid[back[-1] + 1:], w[back[-1] + 1:]
+            if back.size or (self.t.size and not t_mid[0] > self.t[-1]):
+                self.t, self.w = self.t[:0], self.w[:0]
             self.t = np.concatenate((self.t, t_mid))[-self.keep:]
             self.w = np.concatenate((self.w, w))[-self.keep:]
 

@@ -11,7 +11,8 @@ from seapath.fusion.earth import C_ne_point, ecef_to_lla_point, gravity_point, l
 from seapath.fusion.smoother_terms import first_true, line_at_zero
 
 
-def test_one_point_geodesy_matches_the_earth_functions_bit_for_bit():
+def test_one_point_geodesy_matches_the_earth_functions():
+    """Bit for bit, except ``ecef_to_lla_point`` on libm's atan2 and hypot (last bit of lat and lon)."""
     rng = np.random.default_rng(3)
     for _ in range(5000):
         lat, lon, h = float(rng.uniform(-1.5, 1.5)), float(rng.uniform(-3.2, 3.2)), float(rng.uniform(-200.0, 3000.0))
@@ -19,7 +20,9 @@ def test_one_point_geodesy_matches_the_earth_functions_bit_for_bit():
         assert np.array_equal(C_ne_point(lat, lon), earth.C_ne(lat, lon))
         assert gravity_point(lat, h) == float(earth.gravity(lat, h))
         r = earth.lla_to_ecef(lat, lon, h) + 1000.0 * rng.standard_normal(3)
-        assert ecef_to_lla_point(*r.tolist()) == tuple(float(x) for x in earth.ecef_to_lla(r))
+        lat_p, lon_p, h_p = ecef_to_lla_point(*r.tolist())
+        lat_a, lon_a, h_a = (float(x) for x in earth.ecef_to_lla(r))
+        assert abs(lat_p - lat_a) <= 1e-15 and abs(lon_p - lon_a) <= 1e-15 and abs(h_p - h_a) <= 1e-7
 
 
 def test_line_at_zero_is_the_least_squares_line_of_lstsq_to_rounding():

@@ -43,7 +43,19 @@ def test_rate_history_keeps_the_latest_rates_in_order():
     assert np.array_equal(h.w[-1], [15.0, 16.0, 17.0])
 
 
-def test_conversions_about_the_kept_origin_match_the_earth_functions_bit_for_bit():
+def test_rate_history_starts_again_when_time_goes_back():
+    """``_rate_at`` searches the times: they must stay increasing."""
+    h = RateHistory(10)
+    h.add(np.array([1.0, 2.0, 3.0]), np.ones((3, 3)))
+    h.add(np.array([2.5, 3.5]), 2.0 * np.ones((2, 3)))              # before the latest kept
+    assert np.array_equal(h.t, [2.5, 3.5]) and np.all(h.w == 2.0)
+    h.add(np.array([4.0, 5.0, 0.5, 0.7]), np.arange(12.0).reshape(4, 3))   # back inside the run
+    assert np.array_equal(h.t, [0.5, 0.7]) and np.array_equal(h.w, [[6.0, 7.0, 8.0], [9.0, 10.0, 11.0]])
+    h.add(np.array([0.9]), np.zeros((1, 3)))
+    assert np.array_equal(h.t, [0.5, 0.7, 0.9])
+
+
+def test_conversions_about_the_kept_origin_match_the_earth_functions():
     sm = GnssSmoother(SmootherConfig())
     ref = (math.radians(63.4), math.radians(10.4), 45.0)
     sm._set_origin(*ref)
@@ -52,7 +64,9 @@ def test_conversions_about_the_kept_origin_match_the_earth_functions_bit_for_bit
         lat, lon, h = ref[0] + 1e-3 * rng.standard_normal(), ref[1] + 1e-3 * rng.standard_normal(), 50.0 * rng.random()
         assert np.array_equal(sm._to_n0(lat, lon, h), earth.lla_to_ned(lat, lon, h, ref))
         p = 3000.0 * rng.standard_normal(3)
-        assert sm._to_lla(p) == tuple(float(x) for x in earth.ned_to_lla(p, ref))
+        lat_p, lon_p, h_p = sm._to_lla(p)                               # libm's atan2 (see ecef_to_lla_point)
+        lat_a, lon_a, h_a = (float(x) for x in earth.ned_to_lla(p, ref))
+        assert abs(lat_p - lat_a) <= 1e-15 and abs(lon_p - lon_a) <= 1e-15 and abs(h_p - h_a) <= 1e-7
         assert np.array_equal(sm._C_n0_n(lat, lon), earth.C_ne(ref[0], ref[1]) @ earth.C_ne(lat, lon).T)
 
 
