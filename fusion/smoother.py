@@ -23,7 +23,9 @@ frame, before run-time bias correction), ``add_fix``, ``add_velocity``,
 ``add_heading``. A state is made at each GNSS epoch (or after
 ``max_state_interval_s`` without GNSS, so outages coast on the IMU and the last
 bias estimates), at the last IMU sample at or before the epoch; measurements
-are moved to that instant with the velocity (at most one IMU interval).
+are moved to that instant with the velocity (at most one IMU interval). Up to
+``states_per_update`` states go into one update (see ``_hold``), whose estimate
+of the latest is returned.
 Outliers: each fix, velocity and heading is gated on its normalised innovation
 against the IMU prediction and rejected (counted) beyond ``gate_sigma``; what
 passes goes in with a Huber kernel. Pitfalls of gtsam 4.3 from Python that this
@@ -112,6 +114,10 @@ class GnssSmoother:
         self._models: dict[tuple[float, ...], gtsam.noiseModel.Base] = {}     # see _robust
         self._r0_e = np.zeros(3)                     # the origin in ECEF, and C_ne there (set with it)
         self._C_ne0 = np.eye(3)
+        self._C_n0_n_est = np.eye(3)                 # C_n0,n at the latest estimate (see _estimate)
+        self._held: tuple[gtsam.NonlinearFactorGraph, gtsam.Values, dict] | None = None   # see _add_state
+        self._lagged_slot = -1                       # j // lagged_every of the latest lagged estimate
+        self._cov_slot = {False: -1, True: -1}       # j // covariance_every of the latest covariance
 
     # ------------------------------------------------------------------ set-up
     def _new_smoother(self) -> gtsam.IncrementalFixedLagSmoother:
@@ -131,8 +137,10 @@ class GnssSmoother:
     def initialised(self) -> bool:
         return self.k >= 0
 
-    def _params(self, lat: float, lon: float, h: float) -> gtsam.PreintegrationParams:
-        g_n0 = self._C_n0_n(lat, lon)[:, 2] * gravity_point(lat, h)      # C_n0,n (0, 0, g)
+    def _params(self, lat: float, lon: float, h: float, C_n0_n: Array | None = None) -> gtsam.PreintegrationParams:
+        """Preintegration at (lat, lon, h); ``C_n0_n`` there, when the caller has it."""
+        C = self._C_n0_n(lat, lon) if C_n0_n is None else C_n0_n
+        g_n0 = C[:, 2] * gravity_point(lat, h)                            # C_n0,n (0, 0, g)
         p = gtsam.PreintegrationParams(g_n0)
         p.setGyroscopeCovariance(self._gyro_cov)
         p.setAccelerometerCovariance(self._accel_cov)
@@ -222,10 +230,9 @@ class GnssSmoother:
         the line cuts the white noise to 0.32x and a 12 Hz vibration to 0.15x; it misses a 9 s
         wave's rate by 0.16 % of its amplitude and a 5 s wave's by 0.5 %.
         """
-        t_min = t - self.cfg.lever_rate_window_s
         h = self._rates
-        inside = (t_min < h.t) & (h.t <= t)
-        tm, rates = (h.t[inside], h.w[inside]) if np.count_nonzero(inside) else (h.t[-1:], h.w[-1:])
+        lo, hi = h.t.searchsorted((t - self.cfg.lever_rate_window_s, t), side="right")   # t_min < t_k <= t
+        tm, rates = (h.t[lo:hi], h.w[lo:hi]) if hi > lo else (h.t[-1:], h.w[-1:])
         if tm.size < 3:
             w = rates[-1] if tm.size else np.zeros(3)
         else:
@@ -315,7 +322,10 @@ class GnssSmoother:
         dt_ij = t_j - self.t_state
         if dt_ij <= 0.0 or self.pim is None:
             return []
-        graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+        if self._held is None:
+            graph, values, stamps = gtsam.NonlinearFactorGraph(), gtsam.Values(), {}
+        else:                                           # the states waiting for an update, and this one
+            graph, values, stamps = self._held
         graph.add(gtsam.ImuFactor(X(i), V(i), X(j), V(j), B(i), self.pim))
         graph.add(gtsam.BetweenFactorConstantBias(B(i), B(j), gtsam.imuBias.ConstantBias(),
                                                   gtsam.noiseModel.Diagonal.Sigmas(math.sqrt(dt_ij) * self._bias_rw)))
@@ -328,7 +338,7 @@ class GnssSmoother:
         R = pose_j.rotation().matrix()
         self.w_b = self._rate_at(t_j)
         u_b = lever_velocity_b(self.w_b, R, self._w_ie_n0, self.lever)
-        lat, lon, _ = self._to_lla(pose_j.translation())
+        lat, lon, h = self._to_lla(pose_j.translation())
         C_n0_n = self._C_n0_n(lat, lon)                      # once per state: geodetic conversions cost
         self._add_fix_factor(graph, ep, j, pred, R, t_j)
         self._add_velocity_factor(graph, ep, j, pred, R, u_b, t_j, C_n0_n)
@@ -339,17 +349,24 @@ class GnssSmoother:
             if self.cfg.coast_tilt_factor:
                 self._add_tilt_factor(graph, j, pred, t_j)
         s_j = self._stamp(t_j)
-        stamps = {X(j): s_j, V(j): s_j, B(j): s_j}
+        stamps[X(j)] = stamps[V(j)] = stamps[B(j)] = s_j
         if self.rejected_in_row >= self.cfg.max_rejected_fixes:
             self.counters["divergence_restarts"] = self.counters.get("divergence_restarts", 0) + 1
             self._restart(keep_attitude=False)
             return []
-        if not self._update(graph, values, stamps):
-            self._restart()
-            return []
         self.k, self.t_state = j, t_j
         self.times[j] = t_j
         self.counters["states"] += 1
+        self._held = None
+        if self._hold(t_j, dt_ij, len(stamps) // 3):
+            # the next state's update takes this one: that state predicts from this one's prediction
+            self._held = (graph, values, stamps)
+            self.nav, self._C_n0_n_est = pred, C_n0_n
+            self.pim = gtsam.PreintegratedImuMeasurements(self._params(lat, lon, h, C_n0_n), self.bias)
+            return []
+        if not self._update(graph, values, stamps):
+            self._restart()
+            return []
         try:
             est = self._estimate(j)
         except RuntimeError as e:                       # P4: ISAM2 can find the system indeterminate here too
@@ -357,14 +374,40 @@ class GnssSmoother:
             self.last_error = f"{type(e).__name__}: {e}"
             self._restart()
             return []
-        lat, lon, h = est.lat, est.lon, est.h
-        self.pim = gtsam.PreintegratedImuMeasurements(self._params(lat, lon, h), self.bias)   # P7: latest bias
+        self.pim = gtsam.PreintegratedImuMeasurements(self._params(est.lat, est.lon, est.h, self._C_n0_n_est),
+                                                      self.bias)       # P7: latest bias
         out = [est]
-        if j % self.cfg.lagged_every == 0:
+        if j // self.cfg.lagged_every > self._lagged_slot:            # about every lagged_every states
+            self._lagged_slot = j // self.cfg.lagged_every
             lagged = self._lagged_estimate()
             if lagged is not None:
                 out.append(lagged)
         return out
+
+    def _hold(self, t: float, dt: float, states: int) -> bool:
+        """Whether the state at ``t`` (``states`` new in the graph, ``dt`` after the last) waits
+        for the next one's update.
+
+        Up to ``states_per_update`` states go into one update, so the smoother updates and
+        gives an estimate twice a second at 5 Hz GNSS instead of five times: every fix,
+        velocity and heading still has its state and factors, the update takes them
+        together (gtsam's cost of an update hardly grows with the states in it: 0.6 ms
+        median for up to four, 0.34 ms for one, in the 600 s transit replay), and the MRU's
+        attitude feedback comes every 0.2-0.8 s instead of 0.2 s: the gyro drift in between
+        (0.005 deg/s turn-on, estimated) is 1e-4 deg. Over seeds 1-5 (transit with and without
+        HDT, circle) each run's RMS roll and pitch moved by at most 5e-4 deg, heading by 2e-3
+        deg, position by 1 mm (see ARCHITECTURE).
+
+        Not held: the first state of a ``marginalize_every_s`` slot (its update marginalises
+        the slot that left the window: with other new states beside it that update took
+        3-5 ms instead of 0.6), the last one before a new slot (for the same reason), and
+        every state for ``hold_after_coast_s`` after a coasting one: back from an outage
+        the estimate still moves by decimetres per second and each update anchors the
+        output (``tests/test_outage_recovery.py``: 0.13 m steps held, 0.085 m one by one).
+        """
+        slot = self._stamp_slot
+        return (states < self.cfg.states_per_update and t - self._last_coast_t > self.cfg.hold_after_coast_s
+                and slot(t - dt) == slot(t) == slot(t + dt))
 
     def _restart(self, keep_attitude: bool = True) -> None:
         """A new smoother, initialised again at the next fix (counted).
@@ -380,6 +423,7 @@ class GnssSmoother:
             self._initial_attitude = (C_nb, 1.0 * DEG, 2.0 * DEG)
         self._smoother = self._new_smoother()
         self.k, self.pim, self.nav, self.times, self._lagged = -1, None, None, {}, None
+        self._held, self._lagged_slot, self._cov_slot = None, -1, {False: -1, True: -1}
         self._last_stamp = -math.inf
         self.t_state = -math.inf
 
@@ -494,12 +538,21 @@ class GnssSmoother:
         at a time gives 0.09 m (``tests/test_outage_recovery.py``). Stamps never decrease.
         """
         g = self.cfg.marginalize_every_s
-        if g <= 0.0 or t - self._last_coast_t <= self.cfg.lag_s + 2.0 * g:
+        if g <= 0.0 or self._exact_stamps(t):
             stamp = t
         else:
             stamp = max(math.floor(t / g) * g, self._last_stamp)
         self._last_stamp = stamp
         return stamp
+
+    def _stamp_slot(self, t: float) -> float:
+        """The ``marginalize_every_s`` slot of ``t`` (``t`` itself without grouping)."""
+        g = self.cfg.marginalize_every_s
+        return math.floor(t / g) if g > 0.0 else t
+
+    def _exact_stamps(self, t: float) -> bool:
+        """States of an outage, and of the return from it, are in the window at ``t`` (see _stamp)."""
+        return t - self._last_coast_t <= self.cfg.lag_s + 2.0 * self.cfg.marginalize_every_s
 
     def _update(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, stamps: dict) -> bool:
         t0 = time.perf_counter()
@@ -527,10 +580,14 @@ class GnssSmoother:
             self.nav = gtsam.NavState(rot, p_n0, vel)
             self.bias = bias
         lat, lon, h = self._to_lla(p_n0)
-        C_n_n0 = self._C_n0_n(lat, lon).T
+        C_n0_n = self._C_n0_n(lat, lon)
+        C_n_n0 = C_n0_n.T
+        if not lagged:
+            self._C_n0_n_est = C_n0_n
         R = rot.matrix()
         cov_att = cov_pos = None
-        if j % self.cfg.covariance_every == 0:
+        if j // self.cfg.covariance_every > self._cov_slot[lagged]:     # about every covariance_every states
+            self._cov_slot[lagged] = j // self.cfg.covariance_every
             try:
                 P = sm.marginalCovariance(X(j))                           # body frame, [rot, trans] (P6)
                 A = C_n_n0 @ R

@@ -22,6 +22,9 @@ class SmootherConfig:
     lever_imu_to_antenna_b: tuple[float, float, float] = (0.0, 0.0, 0.0)
     lag_s: float = 5.0                                 # 5 s and 10 s give the same online accuracy here
     marginalize_every_s: float = 1.0                  # states leave the window in groups of this span (0: each alone)
+    states_per_update: int = 4                        # GNSS states per smoother update, within a slot (see
+                                                      # GnssSmoother._add_state)
+    hold_after_coast_s: float = 20.0                  # every state updated alone this long after an outage
     gyro_noise_rad_sqrt_s: float = 0.15 * DEG / 60.0 * 1.5
     accel_noise_mps_sqrt_s: float = 0.05 / 60.0 * 1.5
     gyro_bias_rw_rad_s_sqrt_s: float = 0.003 * DEG / math.sqrt(300.0)
@@ -42,8 +45,9 @@ class SmootherConfig:
     velocity_sigma_floor_mps: float = 0.02
     heading_sigma_default_rad: float = 0.1 * DEG
     heading_sigma_floor_rad: float = 0.01 * DEG
-    lagged_every: int = 5                             # delayed output every n-th state (1 Hz at 5 Hz GNSS)
-    covariance_every: int = 25                        # marginal covariance every n-th state (7 ms each, P6)
+    lagged_every: int = 5                             # delayed output at the first update past every n-th
+                                                      # state (1 Hz at 5 Hz GNSS)
+    covariance_every: int = 25                        # marginal covariance likewise (7 ms each, P6)
     coast_tilt_factor: bool = False                   # MRU tilt as a measurement of coasting states (off:
                                                       # no gain on either IMU, slower recovery; see ARCHITECTURE)
     coast_tilt_sigma_floor_rad: float = 0.1 * DEG     # what gravity erection achieves in a seaway (benchmarks.mru);

@@ -55,7 +55,7 @@ def test_answers_three_epochs_late_track_the_answers_on_time() -> None:
     t, on_time, vel_on_time, _ = _run(0, 90.0)
     t2, late, vel_late, proc = _run(3, 90.0)
     assert np.array_equal(t, t2)
-    assert proc.gnss.counters["smoother_feedback"] > 300            # the late answers were applied
+    assert proc.gnss.counters["smoother_feedback"] > 120            # the late answers were applied (2/s)
     aligned = t > t[0] + 45.0
     diff = np.degrees(np.abs(late[aligned] - on_time[aligned]))
     diff[:, 2] = (diff[:, 2] + 180.0) % 360.0 - 180.0

@@ -30,7 +30,8 @@ def test_smoother_aids_attitude_heading_and_position(circle):
     assert rms(_horizontal(circle)[m]) < 1.5
     st = circle.processor.gnss.stats()
     assert st["smoother_errors"] == 0 and st["states"] > 600
-    assert circle.processor.mru.counters["external_updates"] > 500
+    # the attitude feedback comes with every update: at 5 Hz GNSS two a second (states_per_update)
+    assert circle.processor.mru.counters["external_updates"] > 1.5 * 150
     assert np.all(np.isfinite(circle.processor.mru.accel_bias_b))
 
 
@@ -85,8 +86,8 @@ def _transit_with(monkeypatch, seconds: float, **smoother):
 def test_states_leave_the_window_a_second_at_a_time(monkeypatch):
     """Stamped by the second they fall in, the states are marginalised in groups (an update's
     main cost, once a second instead of at every state), with the output of one by one."""
-    one_by_one = _transit_with(monkeypatch, 60, marginalize_every_s=0.0)
-    grouped = _transit_with(monkeypatch, 60, marginalize_every_s=1.0)
+    one_by_one = _transit_with(monkeypatch, 60, marginalize_every_s=0.0, states_per_update=1)
+    grouped = _transit_with(monkeypatch, 60, marginalize_every_s=1.0, states_per_update=1)
     sm = grouped.processor.gnss.link.sm
     stamps = np.array(sorted(set(sm._smoother.timestamps().values())))
     assert np.all(stamps == np.floor(stamps))                     # whole seconds
@@ -100,3 +101,24 @@ def test_states_leave_the_window_a_second_at_a_time(monkeypatch):
     assert np.max(np.abs(grouped.errors_deg()["heading"][m] - one_by_one.errors_deg()["heading"][m])) < 0.07
     assert np.max(np.abs(_horizontal(grouped)[m] - _horizontal(one_by_one)[m])) < 0.02
     assert grouped.processor.gnss.stats().get("restarts", 0) == 0
+
+
+def test_states_go_into_updates_up_to_four_at_a_time(monkeypatch):
+    """Every state keeps its factors; up to four go into one update (see GnssSmoother._hold),
+    never a slot's first with others, and the output is that of one update per state."""
+    single = _transit_with(monkeypatch, 120, states_per_update=1)
+    batched = _transit_with(monkeypatch, 120, states_per_update=4)
+    s1, s4 = single.processor.gnss.stats(), batched.processor.gnss.stats()
+    assert s4["states"] == s1["states"] and s4["fixes"] == s1["fixes"] and s4["velocities"] == s1["velocities"]
+    assert s1["updates"] == s1["states"] + 1                      # and the first state's
+    assert 0.35 * s4["states"] < s4["updates"] < 0.45 * s4["states"]   # 5 Hz: 0.0 alone, 0.2-0.8 together
+    sm = batched.processor.gnss.link.sm
+    assert sm._held is None or len(sm._held[2]) // 3 < 4
+    m = batched.solution.t > 60
+    e1, e4 = single.errors_deg(), batched.errors_deg()
+    # GNSS-only heading: 0.2 deg RMS of noise, the instants differ by up to half of it
+    for k, tol, tol_max in (("roll", 1e-3, 0.01), ("pitch", 1e-3, 0.01), ("heading", 0.01, 0.15)):
+        assert abs(rms(e4[k][m]) - rms(e1[k][m])) < tol, k
+        assert np.max(np.abs(e4[k][m] - e1[k][m])) < tol_max, k
+    assert abs(rms(_horizontal(batched)[m]) - rms(_horizontal(single)[m])) < 0.01
+    assert batched.processor.gnss.stats().get("restarts", 0) == 0

@@ -80,7 +80,7 @@ def test_a_killed_smoother_process_is_started_anew_and_aids_again() -> None:
                 break
         first = proc.gnss.link.proc
         aided = proc.gnss.counters["smoother_feedback"]
-        assert aided > 50 and first.is_alive()
+        assert aided > 25 and first.is_alive()
         os.kill(first.pid, signal.SIGKILL)
         first.join(5.0)
         last = None
@@ -88,7 +88,7 @@ def test_a_killed_smoother_process_is_started_anew_and_aids_again() -> None:
             last = proc.push(b.imu, events)
         assert proc.gnss.counters.get("smoother_restarts") == 1 and proc.gnss.link.restarts == 1
         assert proc.gnss.link.proc is not first and proc.gnss.link.proc.is_alive()
-        assert proc.gnss.counters["smoother_feedback"] > aided + 50        # the new one aids again
+        assert proc.gnss.counters["smoother_feedback"] > aided + 25        # the new one aids again (2/s)
         assert last is not None and all(math.isfinite(x) for x in (last.roll[-1], last.lat[-1]))
     finally:
         proc.close()
