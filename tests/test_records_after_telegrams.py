@@ -139,7 +139,7 @@ def test_one_sample_pushes_with_records_after_the_telegrams_give_the_bits_of_who
     (whole,), st_b = _run(False)
     assert st_d["applied_in_push"] == 0                      # no record between a sample and its telegrams
     assert st_d["events"] == st_b["events"] > 500
-    assert st_d["smoother_feedback"] == st_b["smoother_feedback"] > 50
+    assert st_d["smoother_feedback"] == st_b["smoother_feedback"] > 20      # two a second
     assert st_d.get("smoother_errors", 0) == 0
     for f in ("roll", "pitch", "heading", "lat", "lon", "h", "heave"):
         a, b = getattr(daemon, f), getattr(whole, f)
