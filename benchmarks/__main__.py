@@ -230,7 +230,9 @@ def smoother_perf(smoother: dict | None) -> list[list[str]]:
     rows = []
     for name, c in smoother.get("cases", {}).items():
         rows.append([f"smoother update, {name}", f"median {num(c.get('update_ms_median'), '.2f')} ms, p99 "
-                     f"{num(c.get('update_ms_p99'), '.2f')} ms, max {num(c.get('update_ms_max'), '.1f')} ms; "
+                     f"{num(c.get('update_ms_p99'), '.2f')} ms, max {num(c.get('update_ms_max'), '.1f')} ms"
+                     + (f" ({num(c['states'] / c['updates'], '.1f')} states an update)" if c.get("updates") else "")
+                     + "; "
                      f"processor {num(c.get('processor_realtime_factor'), '.0f')}x real time", "smoother"])
     rp = smoother.get("replay", {})
     if rp:

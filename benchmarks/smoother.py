@@ -59,7 +59,8 @@ def score(run, settle: float) -> dict:
             "roll_max": maxabs(e["roll"][m]), "pitch_max": maxabs(e["pitch"][m]),
             **extra_errors(run, m),
             "update_ms_median": st.get("update_ms_median"), "update_ms_p99": st.get("update_ms_p99"),
-            "update_ms_max": st.get("update_ms_max"), "fixes_rejected": st.get("fixes_rejected"),
+            "update_ms_max": st.get("update_ms_max"), "updates": st.get("updates"), "states": st.get("states"),
+            "fixes_rejected": st.get("fixes_rejected"),
             "restarts": st.get("restarts", 0.0), "processor_realtime_factor": (t[-1] - t[0]) / run.wall_s}
 
 
