@@ -115,7 +115,7 @@ class GnssSmoother:
         self._r0_e = np.zeros(3)                     # the origin in ECEF, and C_ne there (set with it)
         self._C_ne0 = np.eye(3)
         self._C_n0_n_est = np.eye(3)                 # C_n0,n at the latest estimate (see _estimate)
-        self._held: tuple[gtsam.NonlinearFactorGraph, gtsam.Values, dict] | None = None   # see _add_state
+        self._held: tuple[gtsam.NonlinearFactorGraph, gtsam.Values, dict] | None = None   # see _hold
         self._lagged_slot = -1                       # j // lagged_every of the latest lagged estimate
         self._cov_slot = {False: -1, True: -1}       # j // covariance_every of the latest covariance
 
@@ -400,14 +400,15 @@ class GnssSmoother:
 
         Not held: the first state of a ``marginalize_every_s`` slot (its update marginalises
         the slot that left the window: with other new states beside it that update took
-        3-5 ms instead of 0.6), the last one before a new slot (for the same reason), and
+        3-5 ms instead of 0.6; without grouping every state is a slot's first), the last one
+        before a new slot (for the same reason), and
         every state for ``hold_after_coast_s`` after a coasting one: back from an outage
         the estimate still moves by decimetres per second and each update anchors the
         output (``tests/test_outage_recovery.py``: 0.13 m steps held, 0.085 m one by one).
         """
-        slot = self._stamp_slot
+        slot = self._stamp_slot          # t - dt is the previous state's; the next one's guessed with a margin
         return (states < self.cfg.states_per_update and t - self._last_coast_t > self.cfg.hold_after_coast_s
-                and slot(t - dt) == slot(t) == slot(t + dt))
+                and slot(t - dt) == slot(t) == slot(t + 1.5 * dt))
 
     def _restart(self, keep_attitude: bool = True) -> None:
         """A new smoother, initialised again at the next fix (counted).
