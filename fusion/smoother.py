@@ -24,8 +24,8 @@ frame, before run-time bias correction), ``add_fix``, ``add_velocity``,
 ``max_state_interval_s`` without GNSS, so outages coast on the IMU and the last
 bias estimates), at the last IMU sample at or before the epoch; measurements
 are moved to that instant with the velocity (at most one IMU interval). Up to
-``states_per_update`` states go into one update (see ``_hold``), whose estimate
-of the latest is returned.
+``states_per_update`` states go into one update (``smoother_window``), whose
+estimate of the latest is returned.
 Outliers: each fix, velocity and heading is gated on its normalised innovation
 against the IMU prediction and rejected (counted) beyond ``gate_sigma``; what
 passes goes in with a Huber kernel. Pitfalls of gtsam 4.3 from Python that this
@@ -48,6 +48,7 @@ from .gnss_factors import heading_factor, velocity_factor
 from .earth import C_ne_point, ecef_to_lla_point, gravity_point, lla_to_ecef_point
 from .smoother_terms import RateHistory, first_true, lever_velocity_b, line_at_zero, rotation_compensated
 from .smoother_types import SmootherConfig, SmootherEstimate
+from .smoother_window import WindowPolicy
 from .types import GnssFix, GnssVelocity, Heading
 
 Array = NDArray[np.float64]
@@ -100,8 +101,7 @@ class GnssSmoother:
         self._lagged: SmootherEstimate | None = None
         self.last_error = ""
         self._last_fix_epoch = -math.inf
-        self._last_coast_t = -math.inf               # the last coasting state (see _stamp)
-        self._last_stamp = -math.inf
+        self.window = WindowPolicy(cfg)              # key stamps and which states share an update
         self.rejected_in_row = 0
         self._tilt: tuple[float, Array, float] | None = None
         self._cov_cache: dict[bool, tuple[Array | None, Array | None]] = {}
@@ -115,7 +115,7 @@ class GnssSmoother:
         self._r0_e = np.zeros(3)                     # the origin in ECEF, and C_ne there (set with it)
         self._C_ne0 = np.eye(3)
         self._C_n0_n_est = np.eye(3)                 # C_n0,n at the latest estimate (see _estimate)
-        self._held: tuple[gtsam.NonlinearFactorGraph, gtsam.Values, dict] | None = None   # see _hold
+        self._held: tuple[gtsam.NonlinearFactorGraph, gtsam.Values, dict] | None = None   # see WindowPolicy.hold
         self._lagged_slot = -1                       # j // lagged_every of the latest lagged estimate
         self._cov_slot = {False: -1, True: -1}       # j // covariance_every of the latest covariance
 
@@ -308,7 +308,7 @@ class GnssSmoother:
         self.k = 0
         self.t_state = self.t_imu if self.t_imu > -math.inf else ep.t
         self.times[0] = self.t_state
-        s0 = self._stamp(self.t_state)
+        s0 = self.window.stamp(self.t_state)
         self._update(graph, values, {X(0): s0, V(0): s0, B(0): s0})
         self.nav = gtsam.NavState(pose.rotation(), pose.translation(), v0)
         self.pim = gtsam.PreintegratedImuMeasurements(self._params(fix.lat, fix.lon, fix.h), self.bias)
@@ -345,10 +345,10 @@ class GnssSmoother:
         self._add_heading_factors(graph, ep, j, R, t_j, C_n0_n)
         if t_j - self.last_fix_t > 2.0:
             self.counters["coast_states"] += 1
-            self._last_coast_t = t_j
+            self.window.last_coast_t = t_j
             if self.cfg.coast_tilt_factor:
                 self._add_tilt_factor(graph, j, pred, t_j)
-        s_j = self._stamp(t_j)
+        s_j = self.window.stamp(t_j)
         stamps[X(j)] = stamps[V(j)] = stamps[B(j)] = s_j
         if self.rejected_in_row >= self.cfg.max_rejected_fixes:
             self.counters["divergence_restarts"] = self.counters.get("divergence_restarts", 0) + 1
@@ -358,7 +358,7 @@ class GnssSmoother:
         self.times[j] = t_j
         self.counters["states"] += 1
         self._held = None
-        if self._hold(t_j, dt_ij, len(stamps) // 3):
+        if self.window.hold(t_j, dt_ij, len(stamps) // 3):
             # the next state's update takes this one: that state predicts from this one's prediction
             self._held = (graph, values, stamps)
             self.nav, self._C_n0_n_est = pred, C_n0_n
@@ -384,32 +384,6 @@ class GnssSmoother:
                 out.append(lagged)
         return out
 
-    def _hold(self, t: float, dt: float, states: int) -> bool:
-        """Whether the state at ``t`` (``states`` new in the graph, ``dt`` after the last) waits
-        for the next one's update.
-
-        Up to ``states_per_update`` states go into one update, so the smoother updates and
-        gives an estimate twice a second at 5 Hz GNSS instead of five times: every fix,
-        velocity and heading still has its state and factors, the update takes them
-        together (gtsam's cost of an update hardly grows with the states in it: 0.6 ms
-        median for up to four, 0.34 ms for one, in the 600 s transit replay), and the MRU's
-        attitude feedback comes every 0.2-0.8 s instead of 0.2 s: the gyro drift in between
-        (0.005 deg/s turn-on, estimated) is 1e-4 deg. Over seeds 1-5 (transit with and without
-        HDT, circle) each run's RMS roll and pitch moved by at most 5e-4 deg, heading by 2e-3
-        deg, position by 1 mm (see ARCHITECTURE).
-
-        Not held: the first state of a ``marginalize_every_s`` slot (its update marginalises
-        the slot that left the window: with other new states beside it that update took
-        3-5 ms instead of 0.6; without grouping every state is a slot's first), the last one
-        before a new slot (for the same reason), and
-        every state for ``hold_after_coast_s`` after a coasting one: back from an outage
-        the estimate still moves by decimetres per second and each update anchors the
-        output (``tests/test_outage_recovery.py``: 0.13 m steps held, 0.085 m one by one).
-        """
-        slot = self._stamp_slot          # t - dt is the previous state's; the next one's guessed with a margin
-        return (states < self.cfg.states_per_update and t - self._last_coast_t > self.cfg.hold_after_coast_s
-                and slot(t - dt) == slot(t) == slot(t + 1.5 * dt))
-
     def _restart(self, keep_attitude: bool = True) -> None:
         """A new smoother, initialised again at the next fix (counted).
 
@@ -425,7 +399,7 @@ class GnssSmoother:
         self._smoother = self._new_smoother()
         self.k, self.pim, self.nav, self.times, self._lagged = -1, None, None, {}, None
         self._held, self._lagged_slot, self._cov_slot = None, -1, {False: -1, True: -1}
-        self._last_stamp = -math.inf
+        self.window.last_stamp = -math.inf
         self.t_state = -math.inf
 
     def _pos_sigma(self, fix: GnssFix) -> Array:
@@ -526,34 +500,6 @@ class GnssSmoother:
         graph.add(gtsam.AttitudeFactorPose3(X(j), gtsam.Unit3(down_n0), gtsam.noiseModel.Isotropic.Sigma(2, sig),
                                             gtsam.Unit3(down_b)))
         self.counters["tilt_factors"] = self.counters.get("tilt_factors", 0) + 1
-
-    def _stamp(self, t: float) -> float:
-        """A state's time stamp for the fixed lag: the start of its ``marginalize_every_s`` slot.
-
-        The smoother marginalises the keys older than the lag at each update, and that
-        is most of an update's cost; with the states of one slot stamped alike they leave
-        the window together, once per slot (the window holds ``lag_s`` to ``lag_s`` plus
-        one slot). Not while the states of a GNSS outage and of the return from it are in
-        the window: the estimate still moves by metres there, and a slot's states leaving
-        at once, each linearised where it was, step the output by up to 0.15 m where one
-        at a time gives 0.09 m (``tests/test_outage_recovery.py``). Stamps never decrease.
-        """
-        g = self.cfg.marginalize_every_s
-        if g <= 0.0 or self._exact_stamps(t):
-            stamp = t
-        else:
-            stamp = max(math.floor(t / g) * g, self._last_stamp)
-        self._last_stamp = stamp
-        return stamp
-
-    def _stamp_slot(self, t: float) -> float:
-        """The ``marginalize_every_s`` slot of ``t`` (``t`` itself without grouping)."""
-        g = self.cfg.marginalize_every_s
-        return math.floor(t / g) if g > 0.0 else t
-
-    def _exact_stamps(self, t: float) -> bool:
-        """States of an outage, and of the return from it, are in the window at ``t`` (see _stamp)."""
-        return t - self._last_coast_t <= self.cfg.lag_s + 2.0 * self.cfg.marginalize_every_s
 
     def _update(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, stamps: dict) -> bool:
         t0 = time.perf_counter()

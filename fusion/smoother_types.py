@@ -23,7 +23,7 @@ class SmootherConfig:
     lag_s: float = 5.0                                 # 5 s and 10 s give the same online accuracy here
     marginalize_every_s: float = 1.0                  # states leave the window in groups of this span (0: each alone)
     states_per_update: int = 4                        # GNSS states per smoother update, within a slot (see
-                                                      # GnssSmoother._hold)
+                                                      # smoother_window.WindowPolicy.hold)
     hold_after_coast_s: float = 20.0                  # every state updated alone this long after an outage
     gyro_noise_rad_sqrt_s: float = 0.15 * DEG / 60.0 * 1.5
     accel_noise_mps_sqrt_s: float = 0.05 / 60.0 * 1.5

@@ -104,7 +104,7 @@ def test_states_leave_the_window_a_second_at_a_time(monkeypatch):
 
 
 def test_states_go_into_updates_up_to_four_at_a_time(monkeypatch):
-    """Every state keeps its factors; up to four go into one update (see GnssSmoother._hold),
+    """Every state keeps its factors; up to four go into one update (see WindowPolicy.hold),
     never a slot's first with others, and the output is that of one update per state."""
     single = _transit_with(monkeypatch, 120, states_per_update=1)
     batched = _transit_with(monkeypatch, 120, states_per_update=4)
