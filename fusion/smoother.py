@@ -358,7 +358,7 @@ class GnssSmoother:
         self.times[j] = t_j
         self.counters["states"] += 1
         self._held = None
-        if self.window.hold(t_j, dt_ij, len(stamps) // 3):
+        if self.window.hold(t_j, dt_ij, len(stamps) // 3, self._fix_sigma_h(ep)):
             # the next state's update takes this one: that state predicts from this one's prediction
             self._held = (graph, values, stamps)
             self.nav, self._C_n0_n_est = pred, C_n0_n
@@ -401,6 +401,17 @@ class GnssSmoother:
         self._held, self._lagged_slot, self._cov_slot = None, -1, {False: -1, True: -1}
         self.window.last_stamp = -math.inf
         self.t_state = -math.inf
+
+    def _fix_sigma_h(self, ep: _Epoch) -> float:
+        """Horizontal 1-sigma of the epoch's fix as reported (inf without one; RTK fixed without
+        sigmas: 0)."""
+        fix = ep.fix
+        if fix is None:
+            return math.inf
+        s = math.hypot(fix.sigma_n, fix.sigma_e)
+        if math.isfinite(s):
+            return s
+        return 0.0 if fix.quality == 4 else math.inf
 
     def _pos_sigma(self, fix: GnssFix) -> Array:
         c = self.cfg

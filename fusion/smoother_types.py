@@ -25,6 +25,7 @@ class SmootherConfig:
     states_per_update: int = 4                        # GNSS states per smoother update, within a slot (see
                                                       # smoother_window.WindowPolicy.hold)
     hold_after_coast_s: float = 20.0                  # every state updated alone this long after an outage
+    hold_fix_sigma_min_m: float = 0.1                 # and every state whose fix is better (RTK)
     gyro_noise_rad_sqrt_s: float = 0.15 * DEG / 60.0 * 1.5
     accel_noise_mps_sqrt_s: float = 0.05 / 60.0 * 1.5
     gyro_bias_rw_rad_s_sqrt_s: float = 0.003 * DEG / math.sqrt(300.0)

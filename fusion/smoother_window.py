@@ -40,9 +40,10 @@ class WindowPolicy:
         self.last_stamp = stamp
         return stamp
 
-    def hold(self, t: float, dt: float, states: int) -> bool:
-        """Whether the state at ``t`` (``states`` new in the graph, ``dt`` after the last) waits
-        for the next one's update.
+    def hold(self, t: float, dt: float, states: int, fix_sigma_m: float = math.inf) -> bool:
+        """Whether the state at ``t`` (``states`` new in the graph, ``dt`` after the last, its
+        fix's horizontal 1-sigma ``fix_sigma_m``: inf without a fix) waits for the next
+        one's update.
 
         Up to ``states_per_update`` states go into one update, so the smoother updates and
         gives an estimate twice a second at 5 Hz GNSS instead of five times: every fix,
@@ -54,16 +55,25 @@ class WindowPolicy:
         HDT, circle) each run's RMS roll and pitch moved by at most 5e-4 deg, heading by 2e-3
         deg, position by 1 mm (see ARCHITECTURE).
 
-        Not held: the first state of a ``marginalize_every_s`` slot (its update marginalises
-        the slot that left the window: with other new states beside it that update took
-        3-5 ms instead of 0.6; without grouping every state is a slot's first), the last one
-        before a new slot (for the same reason), and every state for ``hold_after_coast_s``
-        after a coasting one: back from an outage the estimate still moves by decimetres
-        per second and each update anchors the output (``tests/test_outage_recovery.py``: 0.13 m steps held, 0.085 m one by one).
+        Not held:
+
+        * the first state of a ``marginalize_every_s`` slot (its update marginalises the
+          slot that left the window: with other new states beside it that update took 3-5 ms
+          instead of 0.6; without grouping every state is a slot's first), and the last one
+          before a new slot, for the same reason;
+        * every state for ``hold_after_coast_s`` after a coasting one: back from an outage
+          the estimate still moves by decimetres per second and each update anchors the
+          output (``tests/test_outage_recovery.py``: 0.13 m steps held, 0.085 m one by one);
+        * a state whose fix is better than ``hold_fix_sigma_min_m`` (RTK): between updates
+          the output is carried on the MRU's increments from the latest estimate, and the
+          up to 0.6 s more that a held state leaves it there costs centimetres, nothing
+          against a code or DGPS fix but as much as an RTK one (the car recording of
+          ``tests/test_real_data.py``, 1 cm fixes: median distance to them 0.284 m one by
+          one, 0.301 m held).
         """
         slot = self._slot                 # t - dt is the previous state's; the next one's guessed with a margin
         return (states < self.cfg.states_per_update and t - self.last_coast_t > self.cfg.hold_after_coast_s
-                and slot(t - dt) == slot(t) == slot(t + 1.5 * dt))
+                and fix_sigma_m >= self.cfg.hold_fix_sigma_min_m and slot(t - dt) == slot(t) == slot(t + 1.5 * dt))
 
     def _slot(self, t: float) -> float:
         """The ``marginalize_every_s`` slot of ``t`` (``t`` itself without grouping)."""

@@ -1,19 +1,22 @@
 """The smoother's window policy: key stamps for the fixed lag, and the states held for the next update."""
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
 
+from seapath.fusion.smoother import GnssSmoother, _Epoch
 from seapath.fusion.smoother_types import SmootherConfig
+from seapath.fusion.types import GnssFix
 from seapath.fusion.smoother_window import WindowPolicy
 
 
-def _held_pattern(policy: WindowPolicy, times: list[float]) -> list[bool]:
+def _held_pattern(policy: WindowPolicy, times: list[float], fix_sigma_m: float = 0.5) -> list[bool]:
     """hold() along states at ``times``, counting the states waiting as the smoother does."""
     out, waiting = [], 0
     for prev, t in zip(times[:-1], times[1:]):
-        held = policy.hold(t, t - prev, waiting + 1)
+        held = policy.hold(t, t - prev, waiting + 1, fix_sigma_m)
         out.append(held)
         waiting = waiting + 1 if held else 0
     return out
@@ -60,3 +63,17 @@ def test_stamps_are_whole_seconds_that_never_decrease_except_around_an_outage():
     policy.last_coast_t = 20.0
     assert policy.stamp(20.2) == 20.2                                  # outage states in the window: exact
     assert policy.stamp(20.0 + cfg.lag_s + 2.0 * cfg.marginalize_every_s + 0.2) == 27.0
+
+
+def test_states_with_an_rtk_fix_are_updated_at_once():
+    """The output is anchored at each update: with centimetre fixes every update counts."""
+    times = [10.0 + 0.2 * k for k in range(16)]
+    policy = WindowPolicy(SmootherConfig())
+    assert not any(_held_pattern(policy, times, fix_sigma_m=0.014))
+    assert any(_held_pattern(policy, times, fix_sigma_m=math.inf))         # velocity-only epochs
+    sm = GnssSmoother(SmootherConfig())
+    nan = math.nan
+    assert sm._fix_sigma_h(_Epoch(1.0, GnssFix(1.0, 0.1, 0.2, 3.0, 0.01, 0.01, 0.02, quality=4))) < 0.1
+    assert sm._fix_sigma_h(_Epoch(1.0, GnssFix(1.0, 0.1, 0.2, 3.0, nan, nan, nan, quality=4))) == 0.0
+    assert sm._fix_sigma_h(_Epoch(1.0, GnssFix(1.0, 0.1, 0.2, 3.0, nan, nan, nan, quality=2))) == math.inf
+    assert sm._fix_sigma_h(_Epoch(1.0)) == math.inf
