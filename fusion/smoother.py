@@ -114,7 +114,7 @@ class GnssSmoother:
         self._models: dict[tuple[float, ...], gtsam.noiseModel.Base] = {}     # see _robust
         self._r0_e = np.zeros(3)                     # the origin in ECEF, and C_ne there (set with it)
         self._C_ne0 = np.eye(3)
-        self._C_n0_n_est = np.eye(3)                 # C_n0,n at the latest estimate (see _estimate)
+        self._C_n0_n_est = np.eye(3)                 # C_n0,n at the latest online estimate, set by _estimate
         self._held: tuple[gtsam.NonlinearFactorGraph, gtsam.Values, dict] | None = None   # see WindowPolicy.hold
         self._lagged_slot = -1                       # j // lagged_every of the latest lagged estimate
         self._cov_slot = {False: -1, True: -1}       # j // covariance_every of the latest covariance
@@ -361,7 +361,7 @@ class GnssSmoother:
         if self.window.hold(t_j, dt_ij, len(stamps) // 3, self._fix_sigma_h(ep)):
             # the next state's update takes this one: that state predicts from this one's prediction
             self._held = (graph, values, stamps)
-            self.nav, self._C_n0_n_est = pred, C_n0_n
+            self.nav = pred
             self.pim = gtsam.PreintegratedImuMeasurements(self._params(lat, lon, h, C_n0_n), self.bias)
             return []
         if not self._update(graph, values, stamps):
