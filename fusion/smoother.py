@@ -46,7 +46,7 @@ from numpy.typing import NDArray
 from . import earth
 from .gnss_factors import heading_factor, velocity_factor
 from .earth import C_ne_point, ecef_to_lla_point, gravity_point, lla_to_ecef_point
-from .smoother_terms import RateHistory, first_true, lever_velocity_b, line_at_zero, rotation_compensated
+from .smoother_terms import RateHistory, first_true, hann_mean, lever_velocity_b, line_at_zero, rotation_compensated
 from .smoother_types import SmootherConfig, SmootherEstimate
 from .smoother_window import WindowPolicy
 from .types import GnssFix, GnssVelocity, Heading
@@ -118,6 +118,7 @@ class GnssSmoother:
         self._held: tuple[gtsam.NonlinearFactorGraph, gtsam.Values, dict] | None = None   # see WindowPolicy.hold
         self._lagged_slot = -1                       # j // lagged_every of the latest lagged estimate
         self._cov_slot = {False: -1, True: -1}       # j // covariance_every of the latest covariance
+        self._vel_waiting: list[tuple] = []          # velocities waiting for the hull rate at their state (_hull_rate)
 
     # ------------------------------------------------------------------ set-up
     def _new_smoother(self) -> gtsam.IncrementalFixedLagSmoother:
@@ -188,6 +189,16 @@ class GnssSmoother:
                 i = k
             if i == n:
                 break
+            if self.initialised and not self.t_imu > self.t_state and (self.pending is None or not dts[i] <= self.cfg.max_imu_gap_s):
+                # no usable sample since the latest state, and the next one is past the pending
+                # epoch or max_state_interval_s after a gap over max_imu_gap_s (the IMU stopped,
+                # or time jumped forward): preintegration cannot bridge it (without this the
+                # loop made the same coasting state again forever). Start again at the next fix.
+                self.counters["imu_gap_restarts"] = self.counters.get("imu_gap_restarts", 0) + 1
+                self.last_error = f"IMU gap of {t_l[i] - self.t_imu:.3f} s after t={self.t_imu:.3f} s"
+                self._restart()
+                self.pending = None
+                continue
             if self.pending is not None:    # sample i is past the pending epoch: its state first
                 out.extend(self._close_epoch())
             else:                           # no GNSS for max_state_interval_s: a coasting state
@@ -204,11 +215,13 @@ class GnssSmoother:
         return t.size
 
     def _integrate(self, t: Array, dts: Array, w_all: Array, f_all: Array, i: int, k: int) -> None:
-        """Preintegrate samples ``i..k-1`` with a usable interval (0 < dt < 1 s), and keep their rates."""
+        """Preintegrate samples ``i..k-1`` with a usable interval (0 < dt <= ``max_imu_gap_s``), and keep
+        their rates. A longer interval lost the increments of the samples missing in it (the MRU
+        core skips it as well, ``MruConfig.max_gap_s``)."""
         if self.pim is None:
             return
         dt = dts[i:k]
-        ok = (0.0 < dt) & (dt < 1.0)
+        ok = (0.0 < dt) & (dt <= self.cfg.max_imu_gap_s)
         if ok.all():                                # views: the same rows as by index
             w_u, f_u, dt_u, t_u = w_all[i:k], f_all[i:k], dt, t[i:k]
         else:
@@ -220,24 +233,56 @@ class GnssSmoother:
         self._rates.add(t_u - 0.5 * dt_u, w_u)
 
     def _rate_at(self, t: float) -> Array:
-        """Bias-corrected body rate at ``t`` for the lever-arm velocity ``w x L`` [rad/s] (3,).
-
-        A straight line fitted to the interval-mean rates (each centred half a sample before its
-        time tag) of the last ``lever_rate_window_s``, evaluated at ``t``. The lever-arm velocity
-        is hull motion (wave periods of seconds); one sample's rate carries the gyro white noise
-        (0.15 deg/sqrt(h) at 200 Hz: 6e-4 rad/s, 9 mm/s on an 18 m arm, a third of a Doppler
-        velocity's sigma) and mount vibration, and lags by half a sample. Over 0.2 s (40 samples)
-        the line cuts the white noise to 0.32x and a 12 Hz vibration to 0.15x; it misses a 9 s
-        wave's rate by 0.16 % of its amplitude and a 5 s wave's by 0.5 %.
-        """
+        """Bias-corrected body rate at ``t`` from the samples up to ``t`` [rad/s] (3,): a straight line
+        fitted to the interval-mean rates of the last 0.2 s (each centred half a sample before its
+        time tag), evaluated at ``t``. Used where only the past is known (the yaw rate that moves a
+        heading by a few milliseconds); the lever-arm velocity uses :meth:`_hull_rate`."""
         h = self._rates
-        lo, hi = h.t.searchsorted((t - self.cfg.lever_rate_window_s, t), side="right")   # t_min < t_k <= t
+        lo, hi = h.t.searchsorted((t - 0.2, t), side="right")            # t_min < t_k <= t
         tm, rates = (h.t[lo:hi], h.w[lo:hi]) if hi > lo else (h.t[-1:], h.w[-1:])
         if tm.size < 3:
             w = rates[-1] if tm.size else np.zeros(3)
         else:
             w = line_at_zero(tm - t, rates)
         return w - self.bias.gyroscope()
+
+    def _hull_rate(self, t: float) -> Array:
+        """Bias-corrected rate of the hull at ``t`` for the lever-arm velocity ``w x L`` [rad/s] (3,).
+
+        The antenna moves with the hull; the gyro also senses the vibration of its mount
+        (machinery, 10-50 Hz), which does not move the antenna: on a 14.5 m arm 0.03 deg of
+        10 Hz vibration is 0.48 m/s of apparent antenna velocity, ten Doppler sigmas. The rates
+        are averaged with a Hann window of ``lever_rate_window_s`` (0.38 s) centred on ``t``:
+        past 10 Hz it passes at most 0.4 % (0.11 deg at 10 Hz on 14.5 m: 7 mm/s), and being
+        symmetric it does not lag; a 5 s wave's rate it misses by 0.4 % (its curvature: 5 mm/s at
+        5 deg/s on 14.5 m). The straight line
+        through the last 0.2 s used before, taken at its end, kept half of a 10 Hz vibration.
+        Needs the samples up to ``t + lever_rate_window_s / 2``: the velocity factor of a state
+        waits for them (:meth:`_flush_velocities`).
+        """
+        h = self._rates
+        hw = 0.5 * self.cfg.lever_rate_window_s
+        lo, hi = h.t.searchsorted((t - hw, t + hw), side="right")
+        if hi > lo:
+            w = hann_mean(h.t[lo:hi] - t, h.w[lo:hi], hw)
+        else:
+            w = h.w[-1] if len(h) else np.zeros(3)
+        return w - self.bias.gyroscope()
+
+    def _flush_velocities(self, graph: gtsam.NonlinearFactorGraph, force: bool = False) -> None:
+        """Velocity factors of earlier states whose hull-rate window the IMU has passed (all with ``force``)."""
+        if not self._vel_waiting:
+            return
+        t_ready = self.t_imu - 0.5 * self.cfg.lever_rate_window_s + 1e-6
+        keep = []
+        for item in self._vel_waiting:
+            j, t_j, ep, pred_v, R, C = item
+            if t_j <= t_ready or force:
+                u_b = lever_velocity_b(self._hull_rate(t_j), R, self._w_ie_n0, self.lever)
+                self._add_velocity_factor(graph, ep, j, pred_v, R, u_b, t_j, C)
+            else:
+                keep.append(item)
+        self._vel_waiting = keep
 
     def _epoch(self, t: float) -> _Epoch:
         if self.pending is None or abs(self.pending.t - t) > 2e-3:
@@ -337,11 +382,12 @@ class GnssSmoother:
         values.insert(B(j), constant_bias=self.bias)
         R = pose_j.rotation().matrix()
         self.w_b = self._rate_at(t_j)
-        u_b = lever_velocity_b(self.w_b, R, self._w_ie_n0, self.lever)
         lat, lon, h = self._to_lla(pose_j.translation())
         C_n0_n = self._C_n0_n(lat, lon)                      # once per state: geodetic conversions cost
         self._add_fix_factor(graph, ep, j, pred, R, t_j)
-        self._add_velocity_factor(graph, ep, j, pred, R, u_b, t_j, C_n0_n)
+        self._flush_velocities(graph)                        # earlier states' velocities, now their rate is known
+        if ep.vel is not None:                               # this one's waits for the IMU past t_j (_hull_rate)
+            self._vel_waiting.append((j, t_j, ep, np.asarray(pred.velocity()), R, C_n0_n))
         self._add_heading_factors(graph, ep, j, R, t_j, C_n0_n)
         if t_j - self.last_fix_t > 2.0:
             self.counters["coast_states"] += 1
@@ -399,6 +445,7 @@ class GnssSmoother:
         self._smoother = self._new_smoother()
         self.k, self.pim, self.nav, self.times, self._lagged = -1, None, None, {}, None
         self._held, self._lagged_slot, self._cov_slot = None, -1, {False: -1, True: -1}
+        self._vel_waiting = []
         self.window.last_stamp = -math.inf
         self.t_state = -math.inf
 
@@ -466,7 +513,7 @@ class GnssSmoother:
         graph.add(gtsam.GPSFactorArm(X(j), z, self.lever, self._robust(sig * self._correlation_factor(ep.t))))
         self.last_fix_t = ep.t
 
-    def _add_velocity_factor(self, graph: gtsam.NonlinearFactorGraph, ep: _Epoch, j: int, pred: gtsam.NavState,
+    def _add_velocity_factor(self, graph: gtsam.NonlinearFactorGraph, ep: _Epoch, j: int, pred_v: Array,
                              R: Array, u_b: Array, t_j: float, C: Array) -> None:
         if ep.vel is None:
             return
@@ -478,7 +525,7 @@ class GnssSmoother:
         z = C @ np.array([x if math.isfinite(x) else 0.0 for x in vel_n])
         sig = [max(s if math.isfinite(s) else c.velocity_sigma_default_mps, c.velocity_sigma_floor_mps)
                for s in np.asarray(v.sigma, dtype=float).tolist()[:rows]]
-        innov = (z - (pred.velocity() + R @ u_b)).tolist()[:rows]
+        innov = (z - (pred_v + R @ u_b)).tolist()[:rows]
         s_pred = 0.05 + 0.01 * max(0.0, ep.t - self.last_fix_t)
         if _nis(innov, sig, s_pred**2) > c.gate_sigma**2:
             self.counters["velocities_rejected"] += 1

@@ -101,6 +101,20 @@ def line_at_zero(tau: Array, y: Array) -> Array:
     return y_mean - (d @ y) * (tau_mean / dd)
 
 
+def hann_mean(tau: Array, y: Array, half_width: float) -> Array:
+    """The mean of the rows of ``y`` (N, 3) at abscissae ``tau`` (N,), Hann-weighted over ``|tau| < half_width`` (3,).
+
+    The weights ``(1 + cos(pi tau / half_width)) / 2`` make a low-pass of width ``2 half_width``
+    centred on 0: its response falls as ``1/f^3`` past its first null at ``1 / half_width``
+    (a rectangle's only as ``1/f``), and being symmetric it has no lag. No row inside: the nearest row.
+    """
+    w = 0.5 * (1.0 + np.cos(np.pi * np.clip(tau / half_width, -1.0, 1.0)))
+    s = float(w.sum())
+    if not s > 0.0:
+        return y[int(np.argmin(np.abs(tau)))] if tau.size else np.zeros(3)
+    return (w @ y) / s
+
+
 def first_true(mask: NDArray[np.bool_]) -> int:
     """Index of the first True of ``mask``, or its length."""
     if not mask.size:

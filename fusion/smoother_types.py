@@ -36,7 +36,8 @@ class SmootherConfig:
     prior_accel_bias_mps2: float = 0.5e-3 * 9.81       # the factory residual (P13: tilt and bias trade off)
     prior_gyro_bias_rad_s: float = 0.02 * DEG
     max_state_interval_s: float = 1.0
-    lever_rate_window_s: float = 0.2                  # line fit of the gyro rate for w x L (see _rate_at)
+    max_imu_gap_s: float = 0.5                        # a longer IMU interval is a gap: not integrated (MRU likewise)
+    lever_rate_window_s: float = 0.38                 # Hann window of the hull rate for w x L (see _hull_rate)
     gate_sigma: float = 6.0
     huber_k: float = 2.0
     position_correlation_s: float = 60.0              # GNSS position error correlation time

@@ -135,12 +135,17 @@ class SolutionHealth:
         self.state, self.reason = ABSENT, "no IMU data"
         self.transitions = 0
 
-    def evaluate(self, attitude_status: str) -> str:
-        """Re-evaluate every sensor at the clock's time, then the solution; returns its state."""
+    def evaluate(self, attitude_status: str, integrity: str = NOMINAL, integrity_reason: str = "") -> str:
+        """Re-evaluate every sensor at the clock's time, then the solution; returns its state.
+
+        ``integrity``: the estimator's own verdict on its stated accuracy (:mod:`seapath.fusion.integrity`);
+        anything but NOMINAL makes a solution that would be NOMINAL DEGRADED, with its reason."""
         now = self.clock()
         for s in self.sensors.values():
             s.evaluate(now)
         state, reason = self._classify(attitude_status)
+        if state == NOMINAL and integrity != NOMINAL:
+            state, reason = DEGRADED, f"integrity: {integrity_reason or integrity}"
         if state != self.state:
             level = logging.INFO if state in (ALIGNING, NOMINAL) else logging.WARNING
             log.log(level, "health: solution %s -> %s (%s)", self.state, state, reason)

@@ -127,6 +127,8 @@ class Snapshot:
     points: dict = field(default_factory=dict)   # name -> {"heave": ..., "lat": ...} (fusion.lever.snapshot_values)
     health: str = "NOMINAL"               # solution health (seapath.health; the daemon sets it)
     imu_health: str = "NOMINAL"           # the IMU's health: DEGRADED reduces the attitude flags
+    integrity: str = "NOMINAL"            # the estimator's own consistency (fusion.integrity): NOMINAL or DEGRADED
+    integrity_reason: str = ""
 
 
 @dataclass

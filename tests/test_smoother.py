@@ -116,8 +116,9 @@ def test_states_go_into_updates_up_to_four_at_a_time(monkeypatch):
     assert sm._held is None or len(sm._held[2]) // 3 < 4
     m = batched.solution.t > 60
     e1, e4 = single.errors_deg(), batched.errors_deg()
-    # GNSS-only heading: 0.2 deg RMS of noise, the instants differ by up to half of it
-    for k, tol, tol_max in (("roll", 1e-3, 0.01), ("pitch", 1e-3, 0.01), ("heading", 0.01, 0.15)):
+    # GNSS-only heading: 0.2 deg RMS of noise, the instants differ by up to half of it; a state's
+    # velocity joins the update after its own (it waits for the hull rate), so the batches differ
+    for k, tol, tol_max in (("roll", 1.5e-3, 0.01), ("pitch", 1.5e-3, 0.01), ("heading", 0.01, 0.2)):
         assert abs(rms(e4[k][m]) - rms(e1[k][m])) < tol, k
         assert np.max(np.abs(e4[k][m] - e1[k][m])) < tol_max, k
     assert abs(rms(_horizontal(batched)[m]) - rms(_horizontal(single)[m])) < 0.01

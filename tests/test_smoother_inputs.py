@@ -26,13 +26,32 @@ def _smoother_with_rates(t_mid: np.ndarray, w: np.ndarray) -> GnssSmoother:
     return sm
 
 
-def test_lever_arm_rate_is_the_line_through_the_recent_rates_at_the_state_time():
+def test_lever_arm_rate_follows_the_hull_without_lag():
+    """A rate changing linearly (a hull rolling) is met exactly at the state's time: the window is centred."""
     dt = 0.005
-    t_mid = np.arange(100) * dt + dt / 2
+    t_mid = np.arange(400) * dt + dt / 2
     slope, w0 = np.array([0.02, -0.01, 0.005]), np.array([0.1, 0.05, -0.02])
     sm = _smoother_with_rates(t_mid, w0 + np.outer(t_mid, slope))
-    t = t_mid[-1] + dt / 2                                       # the last sample's time tag
-    assert np.allclose(sm._rate_at(t), w0 + slope * t, atol=1e-12)
+    t = 1.0
+    assert np.allclose(sm._hull_rate(t), w0 + slope * t, atol=1e-12)
+    # a 5 s wave of 5 deg/s amplitude: missed by less than 0.5 % (its curvature over 0.38 s)
+    w_wave = 0.087 * np.sin(2 * np.pi * t_mid / 5.0)
+    sm = _smoother_with_rates(t_mid, np.column_stack([w_wave, 0 * w_wave, 0 * w_wave]))
+    assert abs(sm._hull_rate(t)[0] - 0.087 * np.sin(2 * np.pi * t / 5.0)) < 5e-3 * 0.087
+
+
+def test_lever_arm_rate_rejects_mount_vibration():
+    """10-50 Hz vibration of the IMU mount does not move the antenna: at most 0.5 % of it passes
+    (the straight line through the last 0.2 s kept about half of it at 10 Hz)."""
+    dt = 0.005
+    t_mid = np.arange(400) * dt + dt / 2
+    worst = 0.0
+    for f in np.arange(10.0, 50.0, 0.25):
+        for phase in (0.0, 0.7, 1.9):
+            w = np.sin(2 * np.pi * f * t_mid + phase)
+            sm = _smoother_with_rates(t_mid, np.column_stack([w, w, w]))
+            worst = max(worst, float(np.max(np.abs(sm._hull_rate(1.0)))))
+    assert worst < 5e-3
 
 
 def test_lever_arm_rate_averages_the_gyro_white_noise():
@@ -40,10 +59,10 @@ def test_lever_arm_rate_averages_the_gyro_white_noise():
     rng = np.random.default_rng(3)
     errs = []
     for _ in range(400):
-        t_mid = np.arange(60) * dt + dt / 2
-        sm = _smoother_with_rates(t_mid, sigma * rng.standard_normal((60, 3)))
-        errs.append(sm._rate_at(t_mid[-1] + dt / 2))
-    assert np.std(errs) < 0.4 * sigma                            # 40 samples in 0.2 s: 0.32 sigma
+        t_mid = np.arange(100) * dt + dt / 2
+        sm = _smoother_with_rates(t_mid, sigma * rng.standard_normal((100, 3)))
+        errs.append(sm._hull_rate(0.25))
+    assert np.std(errs) < 0.3 * sigma                            # Hann over 0.38 s: about 0.2 sigma
 
 
 def test_antenna_at_rest_on_the_rotating_earth_has_no_lever_arm_velocity():
