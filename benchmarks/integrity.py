@@ -266,7 +266,7 @@ def score(case: Case, seed: int, duration_s: float) -> dict:
     after = t >= t_after
     late = t >= SETTLE_S
     ratio = lambda e, sg, m: _rms(e[m] / sg[m]) if np.any(m & np.isfinite(sg)) else math.nan   # noqa: E731
-    floor_r, floor_p = tilt_floor_deg(r["sensor_truth"], r["accel_bias"][late])
+    floor_r, floor_p = tilt_floor_deg(r["sensor_truth"], r["accel_bias"][late]) if late.any() else (math.nan, math.nan)
     st = r["stats"]
     frac = lambda n, rej: (1.0 - st.get(rej, 0.0) / st[n]) if st.get(n) else math.nan   # noqa: E731
     return {

@@ -10,6 +10,13 @@ perturbation ``R' = R Exp(dtheta)``, so ``d(R u)/d dtheta = -R [u x]``.
 
   H_pose = [-R [u x], 0] with ``u = w_b x L``; H_vel = I.
 
+* With the lever arm as a variable ``L`` (estimated online, :mod:`seapath.fusion.smoother`)::
+
+      e = t + R L - z_pos                  H_pose = [-R [L x], R], H_L = R
+      e = v + R (w_b x L) - z_vel          H_pose = [-R [(w_b x L) x], 0], H_vel = I, H_L = R [w_b x]
+
+  (the translation perturbation is ``t' = t + R dt``, as gtsam's ``Pose3`` retracts).
+
 * External true heading (dual-antenna GNSS, gyrocompass)::
 
       e = wrap(atan2(R10, R00) - psi)
@@ -82,6 +89,57 @@ def velocity_factor(x_key: int, v_key: int, z_vel_n: Array, u_b: Array,
         return e
 
     return gtsam.CustomFactor(model, [x_key, v_key], err)
+
+
+def position_lever_error(pose_R: Array, pose_t: Array, L: Array, z: Array) -> tuple[Array, Array, Array]:
+    """Error (3,) and Jacobians (3x6 pose, 3x3 lever) of the antenna position with the lever arm a variable."""
+    RL = pose_R @ L
+    H_pose = np.empty((3, 6))
+    H_pose[:, :3] = -pose_R @ _skew(L)
+    H_pose[:, 3:] = pose_R
+    return pose_t + RL - z, H_pose, pose_R
+
+
+def velocity_lever_error(R: Array, v: Array, w_b: Array, L: Array, z: Array,
+                         rows: int = 3) -> tuple[Array, Array, Array, Array]:
+    """Error and Jacobians (pose, velocity, lever) of the antenna velocity with the lever arm a variable."""
+    u = np.cross(w_b, L)
+    e, H_pose = _velocity_terms(R, v, u, _skew(u), z, rows)
+    return e, H_pose, np.eye(3)[:rows], (R @ _skew(w_b))[:rows]
+
+
+def position_lever_factor(x_key: int, l_key: int, z_pos: Array, model: gtsam.noiseModel.Base) -> gtsam.CustomFactor:
+    """GNSS antenna position ``t + R L = z`` with the lever arm ``L`` (Point3) a variable."""
+    z = np.array(z_pos, dtype=float)
+
+    def err(this: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> Array:
+        pose = values.atPose3(x_key)
+        e, Hp, Hl = position_lever_error(pose.rotation().matrix(), pose.translation(), values.atPoint3(l_key), z)
+        if H is not None:
+            H[0] = Hp
+            H[1] = Hl
+        return e
+
+    return gtsam.CustomFactor(model, [x_key, l_key], err)
+
+
+def velocity_lever_factor(x_key: int, v_key: int, l_key: int, z_vel_n: Array, w_b: Array,
+                          model: gtsam.noiseModel.Base) -> gtsam.CustomFactor:
+    """GNSS antenna velocity ``v + R (w x L) = z`` with the lever arm ``L`` a variable (dimension 3 or 2)."""
+    z = np.array(z_vel_n, dtype=float)
+    w = np.array(w_b, dtype=float)
+    rows = model.dim()
+
+    def err(this: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> Array:
+        R = values.atPose3(x_key).rotation().matrix()
+        e, Hp, Hv, Hl = velocity_lever_error(R, values.atVector(v_key), w, values.atPoint3(l_key), z, rows)
+        if H is not None:
+            H[0] = Hp
+            H[1] = Hv
+            H[2] = Hl
+        return e
+
+    return gtsam.CustomFactor(model, [x_key, v_key, l_key], err)
 
 
 def heading_factor(x_key: int, heading_rad: float, model: gtsam.noiseModel.Base) -> gtsam.CustomFactor:

@@ -40,13 +40,13 @@ from dataclasses import dataclass, field
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import B, V, X
+from gtsam.symbol_shorthand import B, L, V, X
 from numpy.typing import NDArray
 
 from . import earth
-from .gnss_factors import heading_factor, velocity_factor
+from .gnss_factors import heading_factor, position_lever_factor, velocity_factor, velocity_lever_factor
 from .earth import C_ne_point, ecef_to_lla_point, gravity_point, lla_to_ecef_point
-from .smoother_terms import RateHistory, first_true, hann_mean, lever_velocity_b, line_at_zero, rotation_compensated
+from .smoother_terms import RateHistory, first_true, hann_mean, line_at_zero, rotation_compensated
 from .smoother_types import SmootherConfig, SmootherEstimate
 from .smoother_window import WindowPolicy
 from .types import GnssFix, GnssVelocity, Heading
@@ -76,7 +76,15 @@ class GnssSmoother:
 
     def __init__(self, cfg: SmootherConfig) -> None:
         self.cfg = cfg
-        self.lever = np.asarray(cfg.lever_imu_to_antenna_b, dtype=float)
+        self.lever_configured = np.asarray(cfg.lever_imu_to_antenna_b, dtype=float)
+        # (0, 0, 0) is taken as "not configured": an antenna exactly at the IMU does not exist
+        self.lever_given = bool(np.any(self.lever_configured != 0.0))
+        self.lever = self.lever_configured.copy()     # the best knowledge: configured, then estimated
+        s_l = cfg.lever_prior_sigma_m if self.lever_given else cfg.lever_unknown_sigma_m
+        self.lever_sigma = np.full(3, s_l if cfg.estimate_lever else 0.0)
+        self._lever_prior = (self.lever.copy(), self.lever_sigma.copy())    # for the first state and restarts
+        self._lever_prior0 = self._lever_prior
+        self.keys_per_state = 4 if cfg.estimate_lever else 3                  # X, V, B (and L)
         self.origin: tuple[float, float, float] | None = None
         self.k = -1
         self.t_state = -math.inf
@@ -95,7 +103,9 @@ class GnssSmoother:
         self.last_fix_t = -math.inf
         self.counters = {"fixes": 0, "fixes_rejected": 0, "velocities": 0, "velocities_rejected": 0,
                          "headings": 0, "headings_rejected": 0, "states": 0, "coast_states": 0,
-                         "smoother_errors": 0}
+                         "smoother_errors": 0, "nis_fixes": 0.0, "dof_fixes": 0, "nis_velocities": 0.0,
+                         "dof_velocities": 0, "nis_headings": 0.0, "dof_headings": 0, "restarts": 0}
+        self.last_restart = ""                       # why the latest restart happened
         self._initial_attitude: tuple[Array, float, float] | None = None   # (C_nb, sigma tilt, sigma heading)
         self._smoother = self._new_smoother()
         self._lagged: SmootherEstimate | None = None
@@ -125,7 +135,15 @@ class GnssSmoother:
         prm = gtsam.ISAM2Params()
         prm.findUnusedFactorSlots = True                 # P2
         prm.relinearizeSkip = 10
-        prm.setRelinearizeThreshold(0.1)
+        # Relinearise where the factors are non-linear: the rotations (0.1 rad) and the bias (the
+        # preintegration's first-order correction). Positions, velocities and the lever arm enter
+        # linearly given the rotation (ImuFactor, t + R L, v + R (w x L)), so their linearisation
+        # point may stay: a lever arm or position that moved by metres while it converged (a
+        # lever arm not configured) relinearised every factor of the window (update 2 -> 10 ms).
+        thresholds = gtsam.ISAM2ThresholdMap()
+        for char, limits in (("x", [0.1] * 3 + [10.0] * 3), ("v", [1.0] * 3), ("b", [0.1] * 6), ("l", [1e6] * 3)):
+            thresholds.insert((char, np.array(limits)))
+        prm.setRelinearizeThreshold(thresholds)
         prm.enablePartialRelinearizationCheck = True
         prm.setFactorization("QR")                       # P1: Cholesky rejects the early, ill-conditioned system
         return gtsam.IncrementalFixedLagSmoother(self.cfg.lag_s, prm)
@@ -196,7 +214,7 @@ class GnssSmoother:
                 # loop made the same coasting state again forever). Start again at the next fix.
                 self.counters["imu_gap_restarts"] = self.counters.get("imu_gap_restarts", 0) + 1
                 self.last_error = f"IMU gap of {t_l[i] - self.t_imu:.3f} s after t={self.t_imu:.3f} s"
-                self._restart()
+                self._restart(why=self.last_error)
                 self.pending = None
                 continue
             if self.pending is not None:    # sample i is past the pending epoch: its state first
@@ -278,8 +296,8 @@ class GnssSmoother:
         for item in self._vel_waiting:
             j, t_j, ep, pred_v, R, C = item
             if t_j <= t_ready or force:
-                u_b = lever_velocity_b(self._hull_rate(t_j), R, self._w_ie_n0, self.lever)
-                self._add_velocity_factor(graph, ep, j, pred_v, R, u_b, t_j, C)
+                w_b = self._hull_rate(t_j) - R.T @ self._w_ie_n0       # over ground: without the Earth rate
+                self._add_velocity_factor(graph, ep, j, pred_v, R, w_b, t_j, C)
             else:
                 keep.append(item)
         self._vel_waiting = keep
@@ -343,18 +361,26 @@ class GnssSmoother:
         graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
         rot_sig = np.array([s_tilt, s_tilt, min(s_head, 3.0)])
         # pose prior: rotation sigmas about body axes approximate nav axes for the tilt part (P6)
-        graph.add(gtsam.PriorFactorPose3(X(0), pose, gtsam.noiseModel.Diagonal.Sigmas(np.r_[rot_sig, sig_p * 3])))
+        sig_t = np.sqrt((sig_p * 3) ** 2 + float(np.max(self.lever_sigma)) ** 2)   # the IMU: antenna minus lever
+        graph.add(gtsam.PriorFactorPose3(X(0), pose, gtsam.noiseModel.Diagonal.Sigmas(np.r_[rot_sig, sig_t])))
         graph.add(gtsam.PriorFactorVector(V(0), v0, gtsam.noiseModel.Isotropic.Sigma(3, c.prior_velocity_mps)))
         graph.add(gtsam.PriorFactorConstantBias(B(0), gtsam.imuBias.ConstantBias(), gtsam.noiseModel.Diagonal.Sigmas(
             np.r_[[c.prior_accel_bias_mps2] * 3, [c.prior_gyro_bias_rad_s] * 3])))
         values.insert(X(0), pose)
         values.insert(V(0), v0)
         values.insert(B(0), gtsam.imuBias.ConstantBias())
+        if c.estimate_lever:
+            mean, sig = self._lever_prior
+            graph.add(gtsam.PriorFactorPoint3(L(0), gtsam.Point3(*mean), gtsam.noiseModel.Diagonal.Sigmas(sig)))
+            values.insert(L(0), gtsam.Point3(*mean))
         self.k = 0
         self.t_state = self.t_imu if self.t_imu > -math.inf else ep.t
         self.times[0] = self.t_state
         s0 = self.window.stamp(self.t_state)
-        self._update(graph, values, {X(0): s0, V(0): s0, B(0): s0})
+        stamps = {X(0): s0, V(0): s0, B(0): s0}
+        if c.estimate_lever:
+            stamps[L(0)] = s0
+        self._update(graph, values, stamps)
         self.nav = gtsam.NavState(pose.rotation(), pose.translation(), v0)
         self.pim = gtsam.PreintegratedImuMeasurements(self._params(fix.lat, fix.lon, fix.h), self.bias)
         self.last_fix_t = ep.t
@@ -380,6 +406,13 @@ class GnssSmoother:
         values.insert(X(j), pose3=pose_j)
         values.insert(V(j), pred.velocity())
         values.insert(B(j), constant_bias=self.bias)
+        if self.cfg.estimate_lever:
+            # the lever arm at every state, chained like the bias (a constant with a tiny random walk):
+            # one variable shared by all factors would couple every state of the window (update 0.5 -> 10 ms)
+            graph.add(gtsam.BetweenFactorPoint3(L(i), L(j), gtsam.Point3(0.0, 0.0, 0.0),
+                                                gtsam.noiseModel.Isotropic.Sigma(3, math.sqrt(dt_ij) *
+                                                                                 self.cfg.lever_rw_m_sqrt_s)))
+            values.insert(L(j), gtsam.Point3(*self.lever))
         R = pose_j.rotation().matrix()
         self.w_b = self._rate_at(t_j)
         lat, lon, h = self._to_lla(pose_j.translation())
@@ -396,29 +429,31 @@ class GnssSmoother:
                 self._add_tilt_factor(graph, j, pred, t_j)
         s_j = self.window.stamp(t_j)
         stamps[X(j)] = stamps[V(j)] = stamps[B(j)] = s_j
+        if self.cfg.estimate_lever:
+            stamps[L(j)] = s_j
         if self.rejected_in_row >= self.cfg.max_rejected_fixes:
             self.counters["divergence_restarts"] = self.counters.get("divergence_restarts", 0) + 1
-            self._restart(keep_attitude=False)
+            self._restart(keep_attitude=False, why=f"{self.rejected_in_row} fixes rejected in a row (diverged)")
             return []
         self.k, self.t_state = j, t_j
         self.times[j] = t_j
         self.counters["states"] += 1
         self._held = None
-        if self.window.hold(t_j, dt_ij, len(stamps) // 3, self._fix_sigma_h(ep)):
+        if self.window.hold(t_j, dt_ij, len(stamps) // self.keys_per_state, self._fix_sigma_h(ep)):
             # the next state's update takes this one: that state predicts from this one's prediction
             self._held = (graph, values, stamps)
             self.nav = pred
             self.pim = gtsam.PreintegratedImuMeasurements(self._params(lat, lon, h, C_n0_n), self.bias)
             return []
         if not self._update(graph, values, stamps):
-            self._restart()
+            self._restart(why=f"update failed: {self.last_error}")
             return []
         try:
             est = self._estimate(j)
         except RuntimeError as e:                       # P4: ISAM2 can find the system indeterminate here too
             self.counters["smoother_errors"] += 1
             self.last_error = f"{type(e).__name__}: {e}"
-            self._restart()
+            self._restart(why=f"estimate failed: {self.last_error}")
             return []
         self.pim = gtsam.PreintegratedImuMeasurements(self._params(est.lat, est.lon, est.h, self._C_n0_n_est),
                                                       self.bias)       # P7: latest bias
@@ -430,18 +465,24 @@ class GnssSmoother:
                 out.append(lagged)
         return out
 
-    def _restart(self, keep_attitude: bool = True) -> None:
+    def _restart(self, keep_attitude: bool = True, why: str = "restart") -> None:
         """A new smoother, initialised again at the next fix (counted).
 
         After a failed update the last attitude is kept; after a divergence (fixes
         rejected in a row) the latest attitude given by ``set_initial_attitude`` is used.
         """
         self.counters["restarts"] = self.counters.get("restarts", 0) + 1
+        self.last_restart = why
         self.rejected_in_row = 0
         if keep_attitude and self.nav is not None and self.origin is not None:
             lat, lon, _ = self._to_lla(self.nav.pose().translation())
             C_nb = self._C_n0_n(lat, lon).T @ self.nav.pose().rotation().matrix()
             self._initial_attitude = (C_nb, 1.0 * DEG, 2.0 * DEG)
+        if self.cfg.estimate_lever and np.all(np.isfinite(self.lever)):
+            # what was learnt of the lever arm carries over (widened: the restart may be its fault)
+            # (no wider than the first prior: each restart would loosen a configured arm further)
+            self._lever_prior = (self.lever.copy(), np.minimum(np.maximum(self.lever_sigma * 2.0, 0.01),
+                                                               self._lever_prior0[1]))
         self._smoother = self._new_smoother()
         self.k, self.pim, self.nav, self.times, self._lagged = -1, None, None, {}, None
         self._held, self._lagged_slot, self._cov_slot = None, -1, {False: -1, True: -1}
@@ -504,17 +545,25 @@ class GnssSmoother:
         z = self._to_n0(fix.lat, fix.lon, fix.h) - pred.velocity() * (ep.t - t_j)
         sig = self._pos_sigma(fix)
         innov = (z - (pred.pose().translation() + R @ self.lever)).tolist()
-        s2_pred = self._prediction_sigma_m(ep.t) ** 2
-        if _nis(innov, sig.tolist(), s2_pred) > self.cfg.gate_sigma**2:
+        s2_pred = self._prediction_sigma_m(ep.t) ** 2 + float(np.max(self.lever_sigma)) ** 2
+        nis = _nis(innov, sig.tolist(), s2_pred)
+        if nis > self.cfg.gate_sigma**2:
             self.counters["fixes_rejected"] += 1
             self.rejected_in_row += 1
             return
         self.rejected_in_row = 0
-        graph.add(gtsam.GPSFactorArm(X(j), z, self.lever, self._robust(sig * self._correlation_factor(ep.t))))
+        self.counters["nis_fixes"] += nis                # the consistency the integrity monitor watches
+        self.counters["dof_fixes"] += 3
+        model = self._robust(sig * self._correlation_factor(ep.t))
+        if self.cfg.estimate_lever:
+            graph.add(position_lever_factor(X(j), L(j), z, model))
+        else:
+            graph.add(gtsam.GPSFactorArm(X(j), z, self.lever, model))
         self.last_fix_t = ep.t
 
     def _add_velocity_factor(self, graph: gtsam.NonlinearFactorGraph, ep: _Epoch, j: int, pred_v: Array,
-                             R: Array, u_b: Array, t_j: float, C: Array) -> None:
+                             R: Array, w_b: Array, t_j: float, C: Array) -> None:
+        """``w_b``: the hull's rate over ground (without the Earth rate) at the state [rad/s]."""
         if ep.vel is None:
             return
         v = ep.vel
@@ -525,12 +574,20 @@ class GnssSmoother:
         z = C @ np.array([x if math.isfinite(x) else 0.0 for x in vel_n])
         sig = [max(s if math.isfinite(s) else c.velocity_sigma_default_mps, c.velocity_sigma_floor_mps)
                for s in np.asarray(v.sigma, dtype=float).tolist()[:rows]]
+        u_b = np.cross(w_b, self.lever)
         innov = (z - (pred_v + R @ u_b)).tolist()[:rows]
-        s_pred = 0.05 + 0.01 * max(0.0, ep.t - self.last_fix_t)
-        if _nis(innov, sig, s_pred**2) > c.gate_sigma**2:
+        s_pred = math.hypot(0.05 + 0.01 * max(0.0, ep.t - self.last_fix_t),
+                            float(np.linalg.norm(w_b)) * float(np.max(self.lever_sigma)))
+        nis = _nis(innov, sig, s_pred**2)
+        if nis > c.gate_sigma**2:
             self.counters["velocities_rejected"] += 1
             return
-        graph.add(velocity_factor(X(j), V(j), z, u_b, self._robust(sig)))
+        self.counters["nis_velocities"] += nis
+        self.counters["dof_velocities"] += rows
+        if self.cfg.estimate_lever:
+            graph.add(velocity_lever_factor(X(j), V(j), L(j), z, w_b, self._robust(sig)))
+        else:
+            graph.add(velocity_factor(X(j), V(j), z, u_b, self._robust(sig)))
 
     def _add_heading_factors(self, graph: gtsam.NonlinearFactorGraph, ep: _Epoch, j: int, R: Array,
                              t_j: float, C_n0_n: Array) -> None:
@@ -543,9 +600,12 @@ class GnssSmoother:
             sig = max(sig, self.cfg.heading_sigma_floor_rad)
             err = (math.atan2(R[1, 0], R[0, 0]) - psi + math.pi) % (2 * math.pi) - math.pi
             s_pred = 0.5 * DEG + 0.01 * DEG * max(0.0, t_j - self.last_fix_t)
-            if err**2 > self.cfg.gate_sigma**2 * (sig**2 + s_pred**2) and self.counters["states"] > 50:
+            nis = err**2 / (sig**2 + s_pred**2)
+            if nis > self.cfg.gate_sigma**2 and self.counters["states"] > 50:
                 self.counters["headings_rejected"] += 1
                 continue
+            self.counters["nis_headings"] += nis
+            self.counters["dof_headings"] += 1
             graph.add(heading_factor(X(j), psi, self._robust([sig])))
 
     def _add_tilt_factor(self, graph: gtsam.NonlinearFactorGraph, j: int, pred: gtsam.NavState, t_j: float) -> None:
@@ -591,12 +651,16 @@ class GnssSmoother:
             self._C_n0_n_est = C_n0_n
         R = rot.matrix()
         cov_att = cov_pos = None
+        if self.cfg.estimate_lever and not lagged:
+            self.lever = np.asarray(sm.calculateEstimatePoint3(L(j)), dtype=float)
         if j // self.cfg.covariance_every > self._cov_slot[lagged]:     # about every covariance_every states
             self._cov_slot[lagged] = j // self.cfg.covariance_every
             try:
                 P = sm.marginalCovariance(X(j))                           # body frame, [rot, trans] (P6)
                 A = C_n_n0 @ R
                 cov_att, cov_pos = A @ P[:3, :3] @ A.T, A @ P[3:, 3:] @ A.T
+                if self.cfg.estimate_lever and not lagged:
+                    self.lever_sigma = np.sqrt(np.diag(sm.marginalCovariance(L(j))))
             except (RuntimeError, IndexError):
                 pass
         if cov_att is None:
@@ -607,7 +671,24 @@ class GnssSmoother:
                                 accel_bias_b=np.array(bias.accelerometer()), gyro_bias_b=np.array(bias.gyroscope()),
                                 cov_att_n=cov_att, cov_pos_n=cov_pos, lagged=lagged, healthy=self.healthy,
                                 warm=self.counters["states"] >= self.cfg.warmup_states,
-                                gnss_age_s=max(0.0, self.times[j] - self.last_fix_t))
+                                gnss_age_s=max(0.0, self.times[j] - self.last_fix_t),
+                                counts=None if lagged else {**self.counters, **self._lever_counts(),
+                                                            "last_restart": self.last_restart},
+                                lever_b=self.lever.copy(), lever_sigma_m=self.lever_sigma.copy())
+
+    def _lever_counts(self) -> dict[str, float]:
+        """For the integrity monitor: whether the lever arm is known, and whether a configured one
+        disagrees with the estimate (beyond ``lever_disagreement_sigma`` and ``_min_m`` on an axis)."""
+        c = self.cfg
+        if not c.estimate_lever:
+            return {"lever_known": 1.0, "lever_disagrees": 0.0}
+        d = np.abs(self.lever - self.lever_configured)
+        disagrees = self.lever_given and bool(np.any((d > c.lever_disagreement_sigma * self.lever_sigma)
+                                                     & (d > c.lever_disagreement_min_m)))
+        known = self.lever_given or float(np.max(self.lever_sigma)) < c.lever_known_sigma_m
+        return {"lever_known": float(known), "lever_disagrees": float(disagrees),
+                "lever_x": float(self.lever[0]), "lever_y": float(self.lever[1]), "lever_z": float(self.lever[2]),
+                "lever_sigma": float(np.max(self.lever_sigma))}
 
     @property
     def healthy(self) -> bool:

@@ -54,6 +54,13 @@ class SmootherConfig:
                                                       # no gain on either IMU, slower recovery; see ARCHITECTURE)
     coast_tilt_sigma_floor_rad: float = 0.1 * DEG     # what gravity erection achieves in a seaway (benchmarks.mru);
                                                       # the MRU's own sigma is the smoother's right after a reset
+    estimate_lever: bool = True                       # the antenna lever arm is a variable of the graph
+    lever_prior_sigma_m: float = 0.05                 # around a configured lever arm, per axis (see ARCHITECTURE)
+    lever_rw_m_sqrt_s: float = 2e-4                   # its random walk from state to state (a constant: 1.2 cm/h)
+    lever_unknown_sigma_m: float = 30.0               # around (0, 0, 0) when none is configured
+    lever_disagreement_sigma: float = 4.0             # configured vs estimated: beyond this many sigma
+    lever_disagreement_min_m: float = 0.15            # and this far, the configuration is wrong
+    lever_known_sigma_m: float = 1.0                  # an unconfigured lever arm is known below this 1-sigma
     max_rejected_fixes: int = 10                      # in a row: the estimate has diverged, restart from GNSS
     warmup_states: int = 25
 
@@ -76,3 +83,6 @@ class SmootherEstimate:
     healthy: bool = True        # consistent with the latest GNSS fixes (see GnssSmoother.healthy)
     warm: bool = True           # past the warm-up (unhealthy before it: no fault of the fixes)
     gnss_age_s: float = 0.0     # time since the last accepted fix: > 0 while coasting through an outage
+    counts: dict | None = None  # online estimates: the smoother's cumulative counters (fusion.integrity)
+    lever_b: Array | None = None        # the estimated IMU-to-antenna lever arm [m, body]
+    lever_sigma_m: Array | None = None  # its 1-sigma per axis

@@ -184,6 +184,14 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         err.write(f"warning: {w}\n")
     aligned = f"{rep.alignment_time_s:.0f} s" if rep.alignment_time_s is not None else "not reached"
     err.write(f"alignment (NOMINAL): {aligned}; solution: {args.solution}\n")
+    if rep.lever_arm_m is not None:
+        given = rep.lever_arm_configured_m
+        err.write("antenna lever arm (IMU to antenna, FRD): estimated " + ", ".join(f"{x:.2f}" for x in rep.lever_arm_m)
+                  + f" m (1-sigma {rep.lever_arm_sigma_m:.2f} m); configured "
+                  + (", ".join(f"{x:.2f}" for x in given) + " m" if any(given) else "none") + "\n")
+    if rep.integrity[0]:
+        err.write(f"integrity at the end: {rep.integrity[0]}" + (f" ({rep.integrity[1]})" if rep.integrity[1] else "")
+                  + "\n")
     return 0
 
 

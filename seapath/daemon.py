@@ -311,7 +311,7 @@ class Daemon:
     def apply_health(self, s: Snapshot) -> str:
         """Evaluate the states; put the solution's and the IMU's into the snapshot."""
         assert self.states is not None
-        s.health = self.states.evaluate(s.status)
+        s.health = self.states.evaluate(s.status, s.integrity, s.integrity_reason)
         s.imu_health = self.states.imu.state
         return s.health
 

@@ -44,6 +44,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .fusion import rotation
+from .fusion.integrity import IntegrityMonitor
 from .fusion.mru import Mru, MruBlock
 from .fusion.rotation import quat_to_dcm_point
 from .fusion.navigator import PositionTracker
@@ -73,6 +74,11 @@ class InlineSmoother:
 
     def results(self, seq: int, wait_s: float = 0.0) -> list[SmootherEstimate]:
         return self._done.pop(seq, [])
+
+    def restart(self) -> None:
+        """A fresh smoother in place of one that stopped producing estimates."""
+        self.sm = GnssSmoother(self.sm.cfg)
+        self._done.clear()
 
     def stats(self) -> dict[str, float]:
         return {**self.sm.stats(), "dropped_inputs": float(self.dropped), "late_results": 0.0}
@@ -313,6 +319,11 @@ class GnssAiding:
         self._cov_att = np.eye(3) * (0.05 * DEG) ** 2
         self.counters = {"smoother_estimates": 0, "smoother_feedback": 0}
         self._t_checked = -math.inf                     # sensor time the worker was last seen alive
+        self.integrity = IntegrityMonitor()             # the smoother's own consistency (fusion.integrity)
+        self._t_fix_posted = -math.inf                  # the latest fix handed to the smoother
+        self._t_first_fix = math.inf                    # the first
+        self._t_started = -math.inf                     # the smoother's first input
+        self._t_estimate = -math.inf                    # the epoch of the latest online estimate applied
 
     @staticmethod
     def config(cfg: Any) -> SmootherConfig:
@@ -344,6 +355,8 @@ class GnssAiding:
             sig = self.mru.kf.sigma_attitude
             s_head = float(sig[2]) if self.mru.heading_known else 3.0
             self._post("init", quat_to_dcm_point(self.mru.q), max(float(max(sig[0], sig[1])), 0.5 * DEG), s_head)
+            if not self._initialised and not math.isfinite(self._t_started):
+                self._t_started = float(t[-1])             # the smoother's first input (stuck watchdog)
             self._initialised, self._t_init = True, float(t[-1])
         self._post("imu", np.asarray(t), np.asarray(mb.dtheta_b), np.asarray(mb.dv_b))
         self._t_posted = float(t[-1])
@@ -416,6 +429,8 @@ class GnssAiding:
             self.apply(self.link.results(-1, 0.0), self.mru.t_prev)
 
     CHECK_S = 1.0       # how often (sensor time) settle() looks whether the smoother process is alive
+    STUCK_S = 10.0      # fixes handed over and no estimate for this long: the smoother is restarted
+    _t_stuck_from = -math.inf    # the latest such restart (its silence is not counted twice)
 
     def _supervise(self) -> None:
         """A smoother process that died (a crash in gtsam, killed) is started anew.
@@ -425,11 +440,22 @@ class GnssAiding:
         fixes through; the new smoother starts from the MRU's attitude, as at start-up.
         """
         self._t_checked = self._t_posted
-        if getattr(self.link, "alive", True):
+        t0 = max(self._t_estimate, self._t_stuck_from, self._t_started, self._t_first_fix)
+        if self._t_fix_posted - t0 > self.STUCK_S and self._t_posted - self._t_fix_posted < self.STUCK_S:
+            # alive but silent: fixes go in and no estimate comes out (a smoother caught in a loop,
+            # or one that rejects everything): a new one, as for a dead one
+            why = f"no estimate for {self._t_fix_posted - t0:.0f} s while fixes arrive"
+            log.error("smoother stuck (%s); starting a new one", why)
+            self.counters["smoother_stuck_restarts"] = self.counters.get("smoother_stuck_restarts", 0) + 1
+        elif getattr(self.link, "alive", True):
             return
-        code = getattr(getattr(self.link, "proc", None), "exitcode", None)
-        log.error("smoother process died (exit code %s); starting a new one", code)
+        else:
+            code = getattr(getattr(self.link, "proc", None), "exitcode", None)
+            why = f"smoother process died (exit code {code})"
+            log.error("%s; starting a new one", why)
         self.link.restart()
+        self.integrity.restarted(self._t_posted, why, new_smoother=True)
+        self._t_stuck_from = self._t_posted
         self.counters["smoother_restarts"] = self.counters.get("smoother_restarts", 0) + 1
         self._initialised, self._t_init = False, -math.inf
         self._outbox, self._due, self._t_batch0 = [], [], None
@@ -437,9 +463,13 @@ class GnssAiding:
 
     def on_fix(self, fix: GnssFix) -> None:
         self._post_at(fix.t, "fix", fix)
+        self._t_fix_posted = max(self._t_fix_posted, fix.t)
+        self._t_first_fix = min(self._t_first_fix, fix.t)
+        self.integrity.on_fix(fix.t)
 
     def on_velocity(self, v: GnssVelocity) -> None:
         self._post_at(v.t, "vel", v)
+        self.integrity.on_velocity(v.t, float(v.vel_n[0]), float(v.vel_n[1]))
 
     def on_course(self, c: CourseOverGround) -> None:
         """RMC/VTG: a horizontal velocity (no vertical component)."""
@@ -457,6 +487,9 @@ class GnssAiding:
                 self.delayed.append(e)
                 continue
             self.counters["smoother_estimates"] += 1
+            self._t_estimate = max(self._t_estimate, e.t)
+            sig_head = math.sqrt(e.cov_att_n[2, 2]) if e.cov_att_n is not None else math.nan
+            self.integrity.on_estimate(e.t, e.counts, e.warm, sig_head)
             if not e.healthy:
                 # the count the GNSS inputs' health follows: disagreement with the fixes, not the warm-up
                 key = "smoother_unhealthy" if e.warm else "smoother_warming_up"

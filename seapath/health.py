@@ -138,14 +138,16 @@ class SolutionHealth:
     def evaluate(self, attitude_status: str, integrity: str = NOMINAL, integrity_reason: str = "") -> str:
         """Re-evaluate every sensor at the clock's time, then the solution; returns its state.
 
-        ``integrity``: the estimator's own verdict on its stated accuracy (:mod:`seapath.fusion.integrity`);
-        anything but NOMINAL makes a solution that would be NOMINAL DEGRADED, with its reason."""
+        ``integrity``: the estimator's own verdict on its stated accuracy (:mod:`seapath.fusion.integrity`):
+        ALIGNING (the smoother's first warm-up) or DEGRADED makes a solution that would be NOMINAL
+        that state, with its reason."""
         now = self.clock()
         for s in self.sensors.values():
             s.evaluate(now)
         state, reason = self._classify(attitude_status)
         if state == NOMINAL and integrity != NOMINAL:
-            state, reason = DEGRADED, f"integrity: {integrity_reason or integrity}"
+            state = ALIGNING if integrity == ALIGNING else DEGRADED
+            reason = f"integrity: {integrity_reason or integrity}"
         if state != self.state:
             level = logging.INFO if state in (ALIGNING, NOMINAL) else logging.WARNING
             log.log(level, "health: solution %s -> %s (%s)", self.state, state, reason)

@@ -129,6 +129,9 @@ class Snapshot:
     imu_health: str = "NOMINAL"           # the IMU's health: DEGRADED reduces the attitude flags
     integrity: str = "NOMINAL"            # the estimator's own consistency (fusion.integrity): NOMINAL or DEGRADED
     integrity_reason: str = ""
+    heading_observable: bool = True       # False while the integrity monitor finds heading unobservable
+    lever_arm_m: tuple = (math.nan, math.nan, math.nan)   # the smoother's estimate of the IMU-to-antenna lever arm
+    lever_arm_sigma_m: float = math.nan                    # its largest 1-sigma per axis
 
 
 @dataclass
@@ -239,6 +242,7 @@ class Processor:
         self._aiding_of = {GnssFix: "gnss", GnssVelocity: "gnss", CourseOverGround: "gnss",
                            Heading: "heading", SpeedLog: "speedlog"}
         self._last_rate_b: Array | None = None
+        self._gaps_seen, self._t_gap = 0, -math.inf      # the MRU core's IMU gaps (_integrity)
         self.defer_motion = False      # the daemon: finish() completes each segment after its telegrams
         self._unfinished: tuple[SolutionBlock, tuple] | None = None
         self._to_smoother_imu: tuple[Array, Any] | None = None   # the last segment's increments, not yet handed over
@@ -494,6 +498,27 @@ class Processor:
         s.nsat, s.hdop = self.nav.nsat, self.nav.hdop
         s.utc = s.t + self.utc_offset
         s.counters = {**self.counters, **self.mru.counters}
+        s.integrity, s.integrity_reason = self._integrity(s.t)
+        s.heading_observable = self.gnss is None or self.gnss.integrity.heading_observable
+        last = self.gnss.last if self.gnss is not None else None
+        if last is not None and last.lever_b is not None:
+            s.lever_arm_m = tuple(float(x) for x in last.lever_b)
+            s.lever_arm_sigma_m = float(np.max(last.lever_sigma_m)) if last.lever_sigma_m is not None else math.nan
+
+    IMU_GAP_HOLD_S = 20.0     # not NOMINAL this long after the MRU core skipped an IMU gap (attitude unknown)
+
+    def _integrity(self, t: float) -> tuple[str, str]:
+        """The estimator's own verdict (fusion.integrity) at ``t``; an IMU gap holds it DEGRADED."""
+        gaps = self.mru.counters.get("time_gaps", 0)
+        if gaps > self._gaps_seen:
+            self._gaps_seen, self._t_gap = gaps, t
+            if self.gnss is not None:
+                self.gnss.integrity.restarted(t, "IMU gap")
+        if self.gnss is not None:
+            return self.gnss.integrity.evaluate(t)
+        if t - self._t_gap < self.IMU_GAP_HOLD_S:
+            return "DEGRADED", f"re-converging after an IMU gap at t={self._t_gap:.1f} s"
+        return "NOMINAL", ""
 
 
     def _log_transition(self, old: str, new: str, t: float) -> None:
@@ -520,6 +545,11 @@ def psxn20_quality(s: Snapshot) -> tuple[int, int, int, int]:
     height = horiz
     if s.status == LEVELLING or not math.isfinite(s.heading):
         head, rp = 2, 2
+    elif not s.heading_observable:            # GNSS alone before a turn (fusion.integrity)
+        rp = 0 if s.status == NOMINAL else 1
+        head = 2
+        if s.imu_health != "NOMINAL":
+            rp = max(rp, 1)
     else:
         rp = 0 if s.status == NOMINAL else 1
         head = 0 if (s.status == NOMINAL and s.heading_aided) else (1 if s.heading_known else 2)

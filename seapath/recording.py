@@ -361,7 +361,8 @@ def replay_recording(directory: str | Path, solution_path: str | Path,
                       proc.gnss.counters.get("smoother_unhealthy", 0) if proc.gnss is not None else 0)
             sol = stepper.push(imu_arrays(step.imu), step.records)
             report.ticks += 1
-            state = states.evaluate(proc.snapshot.status)
+            snap = proc.snapshot
+            state = states.evaluate(snap.status, snap.integrity, snap.integrity_reason)
             proc.add_events(pipeline.step_text())   # as the daemon: after the step's telegrams
             proc.settle()
             if sol is not None:

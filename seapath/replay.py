@@ -54,6 +54,10 @@ class ReplayReport:
     delayed: list[Any] = field(default_factory=list)          # lagged smoother estimates (delayed output)
     smoother: dict[str, float] = field(default_factory=dict)
     pipelined: bool = False              # heave, motion and the CSV ran in a second process (seapath.pipeline)
+    lever_arm_m: tuple[float, ...] | None = None     # the smoother's estimate of the antenna lever arm, at the end
+    lever_arm_sigma_m: float = math.nan
+    lever_arm_configured_m: tuple[float, ...] = ()
+    integrity: tuple[str, str] = ("", "")           # the integrity monitor's state and reason at the end
 
     @property
     def realtime_factor(self) -> float:
@@ -137,7 +141,8 @@ def _feed(proc: Processor, imu: Any, events: list[Any], out: SolutionWriter | So
         block = proc.push(ImuArrays(imu.t[i0:i1], imu.dtheta[i0:i1], imu.dv[i0:i1],
                                     imu.temperature[i0:i1], imu.mag[i0:i1]), events[ev_i:j])
         health.feed_records(states, block.t, events[ev_i:j])
-        block.health = [states.evaluate(proc.snapshot.status)] * block.t.size
+        snap = proc.snapshot
+        block.health = [states.evaluate(snap.status, snap.integrity, snap.integrity_reason)] * block.t.size
         ev_i = j
         if isinstance(out, SolutionStage):
             out.write(block, proc.take_motion_inputs())
@@ -193,4 +198,9 @@ def run_replay(inputs: ReplayInputs, solution_path: str | Path, cfg: config_mod.
     report.duration_s = float(imu.t[-1] - imu.t[0]) if len(imu) > 1 else 0.0
     report.counters = proc.snapshot.counters
     report.alignment_time_s = proc.mru.alignment_time_s
+    snap = proc.snapshot
+    report.integrity = (snap.integrity, snap.integrity_reason)
+    report.lever_arm_configured_m = tuple(cfg.vessel.lever_arm_imu_to_antenna_m)
+    if all(math.isfinite(x) for x in snap.lever_arm_m):
+        report.lever_arm_m, report.lever_arm_sigma_m = snap.lever_arm_m, snap.lever_arm_sigma_m
     return report

@@ -80,11 +80,18 @@ def _valid_pos(s: Snapshot) -> bool:
 
 
 def _heading_valid(s: Snapshot) -> bool:
-    return _alive(s) and s.heading_known and math.isfinite(s.heading)
+    """A heading the integrity monitor has not found unobservable (GNSS alone before a turn)."""
+    return _alive(s) and s.heading_known and s.heading_observable and math.isfinite(s.heading)
+
+
+INVALID_ABOVE_RAD = math.radians(1.0)    # while aligning, an attitude whose error may exceed this is invalid
 
 
 def _attitude_valid(s: Snapshot) -> bool:
-    return _alive(s) and s.status != "LEVELLING" and math.isfinite(s.roll) and math.isfinite(s.pitch)
+    """Levelled, finite, and not still aligning with 3 sigma over 1 deg."""
+    if not (_alive(s) and s.status != "LEVELLING" and math.isfinite(s.roll) and math.isfinite(s.pitch)):
+        return False
+    return s.status != "ALIGNING" or 3.0 * max(s.sigma_att[0], s.sigma_att[1]) <= INVALID_ABOVE_RAD
 
 
 def _sog_cog(s: Snapshot) -> tuple[float, float]:

@@ -220,6 +220,9 @@ class ZenohLink:
                 "sigma_heading_deg": num(s.sigma_att[2] * DEG), "sigma_horizontal_m": num(s.sigma_h, 3),
                 "heave_divergence_m": num(s.heave_divergence_m, 3),
                 "heave_divergence_alarm": s.heave_divergence_alarm,
+                "integrity": s.integrity, "integrity_reason": s.integrity_reason,
+                "lever_arm_antenna_m": [num(x, 3) for x in s.lever_arm_m],
+                "lever_arm_antenna_sigma_m": num(s.lever_arm_sigma_m, 3),
                 "counters": dict(s.counters), "health": health}
 
     def _heave(self, s: Snapshot) -> dict:

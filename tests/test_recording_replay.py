@@ -43,8 +43,12 @@ def live(tmp_path_factory):
     master, slave, path = serial_pair()
     udp_port = free_udp_port()
     sensor_s, speedup = 16.0, 4.0
-    daemon = Daemon(live_config(tmp, path, udp_port), duration_s=sensor_s / speedup + 1.5,
-                    stdout=io.StringIO(), stderr=io.StringIO(), stop=threading.Event())
+    # no wall-clock lifetime: the daemon runs until the emitter has sent everything and the daemon
+    # has read it and seen the IMU fall silent (on a loaded machine a fixed 5.5 s ended the daemon
+    # before the sender, whose write to the full pty then blocked forever)
+    stop = threading.Event()
+    daemon = Daemon(live_config(tmp, path, udp_port), duration_s=None,
+                    stdout=io.StringIO(), stderr=io.StringIO(), stop=stop)
     thread = threading.Thread(target=daemon.run)
     thread.start()
     time.sleep(0.5)                       # the readers open the pty and bind the UDP port
@@ -52,10 +56,20 @@ def live(tmp_path_factory):
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     emitter = SimulatorEmitter(fd_writer(master), lambda b: tx.sendto(b, ("127.0.0.1", udp_port)), speedup=speedup)
     emitter.run(duration_s=sensor_s)
+    deadline = time.monotonic() + 120.0   # a bound for a hang, not a speed requirement
+    while time.monotonic() < deadline and not (
+            daemon.states is not None and daemon.states.imu.state == "INVALID" and _frames(daemon) == emitter.frames):
+        time.sleep(0.05)
+    stop.set()
     thread.join(timeout=60)
     os.close(master)
     tx.close()
     return tmp, daemon, emitter
+
+
+def _frames(daemon) -> int:
+    """IMU frames the daemon's loop has taken in so far (its IMU state machine's good messages)."""
+    return -1 if daemon.states is None else daemon.states.imu.n_good
 
 
 def test_replay_of_the_recording_is_bit_identical(live, tmp_path: Path) -> None:

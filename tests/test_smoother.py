@@ -113,7 +113,7 @@ def test_states_go_into_updates_up_to_four_at_a_time(monkeypatch):
     assert s1["updates"] == s1["states"] + 1                      # and the first state's
     assert 0.35 * s4["states"] < s4["updates"] < 0.45 * s4["states"]   # 5 Hz: 0.0 alone, 0.2-0.8 together
     sm = batched.processor.gnss.link.sm
-    assert sm._held is None or len(sm._held[2]) // 3 < 4
+    assert sm._held is None or len(sm._held[2]) // sm.keys_per_state < 4
     m = batched.solution.t > 60
     e1, e4 = single.errors_deg(), batched.errors_deg()
     # GNSS-only heading: 0.2 deg RMS of noise, the instants differ by up to half of it; a state's

@@ -1,0 +1,191 @@
+"""Solution integrity: does the accuracy the estimator states hold? From its own consistency.
+
+Problem: a navigation solution is trusted only if it is right *and knows when it is
+not*. The sensors' health (:mod:`seapath.health`) says whether data arrive; it cannot
+see a smoother that accepts fixes while the lever arm is missing, a heading that GNSS
+alone has not yet made observable, or a smoother that has stopped producing estimates.
+This monitor judges the GNSS smoother from what it measures of itself, over a sliding
+window of sensor time (``window_s``, 30 s), and says NOMINAL only when nothing argues
+against the stated accuracy:
+
+* **acceptance**: the share of fixes, velocities and headings the smoother accepted
+  (its gate is ``gate_sigma`` on the normalised innovation). On clean data it accepts
+  all of them; a missing lever arm, a vibrating mount or a multipath antenna make it
+  reject many. Below ``min_accepted`` (90 %): DEGRADED.
+* **normalised innovations**: the mean NIS per degree of freedom of the accepted
+  fixes, velocities and headings against the IMU prediction (with the prediction's
+  own sigma). About 0.3-1 when the models hold; a 2 m wrong lever arm shows in the
+  velocities (``w x dL``: 5 deg/s of roll on 2 m is 0.17 m/s against 0.03 m/s). Above
+  ``max_nis`` (4: innovations twice their stated sigma): DEGRADED.
+* **liveness**: fixes arriving and no estimate for ``stale_s``: the smoother is stuck
+  (the caller also restarts it, :class:`seapath.gnss_aiding.GnssAiding`).
+* **restarts**: for ``restart_hold_s`` after the smoother restarted (divergence, an IMU
+  gap, a failed update), and after an IMU gap in the MRU core, the solution re-converges.
+* **the antenna lever arm** (estimated online by the smoother): a configured one that
+  disagrees with the estimate by more than a few sigma is wrong (DEGRADED until the
+  configuration is mended, the estimate in the reason); one not configured is DEGRADED
+  until the estimate's sigma is small.
+* **heading observability without a heading sensor**: GNSS position and velocity make
+  heading observable only through horizontal acceleration, i.e. a change of the velocity
+  vector (a turn, a speed change). Without accepted heading measurements in the window,
+  heading is NOMINAL only once the GNSS velocity has changed by ``heading_excitation_mps``
+  (2.5 m/s: a 13 deg turn at 11 m/s) since the smoother started, and the smoother's
+  heading sigma is below ``heading_sigma_max_rad``. A DP vessel without a heading sensor
+  is never NOMINAL on heading: nothing there makes it observable.
+
+Pure: counts in, verdict out; no clock (times are sensor time passed in).
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Mapping
+
+ALIGNING, NOMINAL, DEGRADED = "ALIGNING", "NOMINAL", "DEGRADED"
+KINDS = (("fixes", "fixes"), ("velocities", "velocities"), ("headings", "headings"))
+
+
+@dataclass(frozen=True)
+class IntegrityConfig:
+    window_s: float = 30.0
+    min_accepted: float = 0.9              # share of each kind accepted in the window
+    min_count: int = 5                     # measurements of a kind in the window before its share counts
+    max_nis: float = 4.0                   # mean normalised innovation squared per degree of freedom
+    min_dof: int = 20                      # degrees of freedom in the window before the NIS counts
+    stale_s: float = 3.0                   # fixes arriving and no estimate for this long: stuck
+    restart_hold_s: float = 20.0           # re-convergence after a smoother restart or an IMU gap
+    settle_s: float = 10.0                 # the smoother's own convergence, not counted in the window
+    heading_excitation_mps: float = 2.5    # velocity change that makes heading observable from GNSS alone
+    heading_sigma_max_rad: float = math.radians(1.0)         # as [mru] aligned_heading_sigma_deg
+    heading_aided_s: float = 10.0          # heading measurements accepted this recently: heading is aided
+
+
+class IntegrityMonitor:
+    """Sliding-window consistency of the smoother (module doc). Feed, then :meth:`evaluate`."""
+
+    def __init__(self, cfg: IntegrityConfig = IntegrityConfig()) -> None:
+        self.cfg = cfg
+        self._counts: deque[tuple[float, dict[str, float]]] = deque()
+        self._t_estimate = -math.inf
+        self._t_start = math.inf           # the first estimate
+        self._last: dict[str, float] = {}  # the latest counts (the lever arm's verdict is in them)
+        self._t_fix = -math.inf
+        self._t_first_fix = math.inf
+        self._restarts = 0.0
+        self._t_restart = -math.inf
+        self._restart_why = ""
+        self._warm = False
+        self._v0: tuple[float, float] | None = None       # horizontal GNSS velocity when the smoother (re)started
+        self._excitation = 0.0                             # largest change of it since [m/s]
+        self._heading_sigma = math.inf
+        self.state, self.reason = ALIGNING, "no smoother estimate yet"
+        self.heading_observable = True     # False while heading is found unobservable (no heading sensor)
+        self._headings_accepted = 0.0
+        self._t_heading = -math.inf         # the latest estimate that brought an accepted heading
+
+    # ---------------------------------------------------------------- inputs
+    def on_fix(self, t: float) -> None:
+        """A fix handed to the smoother (its time)."""
+        self._t_fix = max(self._t_fix, t)
+        self._t_first_fix = min(self._t_first_fix, t)
+
+    def on_velocity(self, t: float, v_north: float, v_east: float) -> None:
+        """A GNSS horizontal velocity [m/s]: how much the velocity vector has changed (heading excitation)."""
+        if not (math.isfinite(v_north) and math.isfinite(v_east)):
+            return
+        if self._v0 is None:
+            self._v0 = (v_north, v_east)
+        else:
+            self._excitation = max(self._excitation, math.hypot(v_north - self._v0[0], v_east - self._v0[1]))
+
+    def on_estimate(self, t: float, counts: Mapping[str, float] | None, warm: bool,
+                    heading_sigma_rad: float = math.nan) -> None:
+        """An online smoother estimate for epoch ``t`` with the smoother's cumulative counts."""
+        self._t_estimate = max(self._t_estimate, t)
+        self._warm = warm
+        if math.isfinite(heading_sigma_rad):
+            self._heading_sigma = heading_sigma_rad
+        if counts is None:
+            return
+        accepted = float(counts.get("headings", 0.0)) - float(counts.get("headings_rejected", 0.0))
+        if accepted != self._headings_accepted:          # (a new smoother starts its counts again)
+            if accepted > self._headings_accepted:
+                self._t_heading = t
+            self._headings_accepted = accepted
+        restarts = float(counts.get("restarts", 0.0))
+        if restarts > self._restarts:
+            self.restarted(t, str(counts.get("last_restart", "the smoother restarted")))
+            self._restarts = restarts
+        self._last = dict(counts)
+        if not math.isfinite(self._t_start):
+            self._t_start = t
+        if not warm or t - max(self._t_start, self._t_restart) < self.cfg.settle_s:
+            return          # the smoother's own convergence: its first rejections say nothing of the data
+        self._counts.append((t, dict(counts)))
+        while self._counts and t - self._counts[0][0] > self.cfg.window_s:
+            self._counts.popleft()
+
+    def restarted(self, t: float, why: str, new_smoother: bool = False) -> None:
+        """The smoother (or the MRU core after an IMU gap) starts again at ``t``: re-converging.
+        ``new_smoother``: a new instance, whose counts start again from zero."""
+        if new_smoother:
+            self._restarts = self._headings_accepted = 0.0
+        self._t_restart = t
+        self._restart_why = why
+        self._counts.clear()
+        self._v0, self._excitation = None, 0.0
+        self._heading_sigma = math.inf
+
+    # ---------------------------------------------------------------- verdict
+    def evaluate(self, t: float) -> tuple[str, str]:
+        """(state, reason) at sensor time ``t``: ALIGNING before the first warm estimate, else
+        NOMINAL or DEGRADED with the first reason found."""
+        self.heading_aided = t - self._t_heading < self.cfg.heading_aided_s
+        self.heading_observable = self.heading_aided or self._excitation >= self.cfg.heading_excitation_mps
+        state, reason = self._classify(t)
+        self.state, self.reason = state, reason
+        return state, reason
+
+    def _classify(self, t: float) -> tuple[str, str]:
+        c = self.cfg
+        if not math.isfinite(self._t_estimate):
+            if t - self._t_first_fix > c.stale_s:
+                return DEGRADED, f"fixes for {t - self._t_first_fix:.1f} s and no smoother estimate"
+            return ALIGNING, "no smoother estimate yet"
+        if self._t_fix - self._t_estimate > c.stale_s and t - self._t_fix < c.stale_s:
+            return DEGRADED, f"no smoother estimate for {self._t_fix - self._t_estimate:.1f} s while fixes arrive"
+        if not self._warm:
+            return (ALIGNING, "smoother warming up") if not math.isfinite(self._t_restart) else (
+                DEGRADED, f"smoother warming up after: {self._restart_why}")
+        if t - self._t_restart < c.restart_hold_s:
+            return DEGRADED, f"re-converging ({t - self._t_restart:.0f} of {c.restart_hold_s:.0f} s) after: " \
+                             f"{self._restart_why}"
+        last = self._last
+        if last.get("lever_disagrees", 0.0):
+            return DEGRADED, f"the configured antenna lever arm disagrees with the data: estimated " \
+                             f"({last['lever_x']:.2f}, {last['lever_y']:.2f}, {last['lever_z']:.2f}) m " \
+                             f"+- {last['lever_sigma']:.2f} m"
+        if not last.get("lever_known", 1.0):
+            return DEGRADED, f"antenna lever arm not configured: being estimated (1-sigma " \
+                             f"{last.get('lever_sigma', math.inf):.2f} m)"
+        if len(self._counts) >= 2:
+            (_, a), (_, b) = self._counts[0], self._counts[-1]
+            d = {k: float(v) - float(a.get(k, 0.0)) for k, v in b.items() if isinstance(v, (int, float))}
+            for kind, label in KINDS:
+                n, rej = d.get(kind, 0.0), d.get(f"{kind}_rejected", 0.0)
+                if n >= c.min_count and (n - rej) < c.min_accepted * n:
+                    return DEGRADED, f"{rej:.0f} of {n:.0f} GNSS {label} rejected in {c.window_s:.0f} s"
+            for kind, label in KINDS:
+                dof, nis = d.get(f"dof_{kind}", 0.0), d.get(f"nis_{kind}", 0.0)
+                if dof >= c.min_dof and nis > c.max_nis * dof:
+                    return DEGRADED, f"GNSS {label} inconsistent with the IMU (mean NIS {nis / dof:.1f} per " \
+                                     f"degree of freedom in {c.window_s:.0f} s)"
+        if not self.heading_aided:
+            if not self.heading_observable:
+                return DEGRADED, f"heading not observable without a heading sensor until the ship turns or " \
+                                 f"changes speed (velocity change {self._excitation:.1f} of " \
+                                 f"{c.heading_excitation_mps:.1f} m/s)"
+            if not self._heading_sigma < c.heading_sigma_max_rad:
+                return DEGRADED, f"GNSS-only heading sigma {math.degrees(self._heading_sigma):.2f} deg"
+        return NOMINAL, "consistent"

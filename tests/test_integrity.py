@@ -1,0 +1,123 @@
+"""Solution integrity: NOMINAL only while the smoother's own consistency supports its stated accuracy."""
+import math
+
+import pytest
+
+from seapath.fusion.integrity import ALIGNING, DEGRADED, NOMINAL, IntegrityConfig, IntegrityMonitor
+
+
+def _counts(k, fix_rej=0, vel_rej=0, nis_vel=0.3, headings=True):
+    """Cumulative smoother counts after ``k`` estimates of one 5 Hz epoch each."""
+    return {"fixes": k, "fixes_rejected": fix_rej, "velocities": k, "velocities_rejected": vel_rej,
+            "headings": k if headings else 0, "headings_rejected": 0, "nis_fixes": 0.5 * 3 * k, "dof_fixes": 3 * k,
+            "nis_velocities": nis_vel * 3 * (k - vel_rej), "dof_velocities": 3 * (k - vel_rej),
+            "nis_headings": 0.5 * k if headings else 0, "dof_headings": k if headings else 0, "restarts": 0}
+
+
+def _run(mon, seconds, counts_at, t0=0.0, velocity=lambda t: (10.0, 0.0)):
+    state = None
+    for i in range(int(seconds * 5)):
+        t = t0 + i * 0.2
+        mon.on_fix(t)
+        mon.on_velocity(t, *velocity(t))
+        mon.on_estimate(t, counts_at(i + 1), warm=i >= 25, heading_sigma_rad=math.radians(0.05))
+        state = mon.evaluate(t)
+    return state
+
+
+def test_consistent_smoother_is_nominal_after_its_warm_up():
+    mon = IntegrityMonitor()
+    assert mon.evaluate(0.0)[0] == ALIGNING
+    assert _run(mon, 60, _counts) == (NOMINAL, "consistent")
+
+
+def test_rejected_velocities_degrade_the_solution():
+    mon = IntegrityMonitor()
+    _run(mon, 60, _counts)
+    state, why = _run(mon, 40, lambda k: _counts(300 + k, vel_rej=k // 4), t0=60.0)   # 25 % rejected
+    assert state == DEGRADED and "velocities rejected" in why
+
+
+def test_innovations_larger_than_stated_degrade_the_solution():
+    """A 2 m wrong lever arm: velocities accepted, but their innovations twice their sigma and more."""
+    mon = IntegrityMonitor()
+    state, why = _run(mon, 60, lambda k: _counts(k, nis_vel=6.0))
+    assert state == DEGRADED and "inconsistent with the IMU" in why
+
+
+def test_smoother_that_produces_no_estimates_is_not_nominal():
+    mon = IntegrityMonitor()
+    _run(mon, 60, _counts)
+    for i in range(50):                           # fixes go on for 10 s, estimates stop
+        mon.on_fix(60.0 + 0.2 * i)
+    state, why = mon.evaluate(70.0)
+    assert state == DEGRADED and "no smoother estimate" in why
+
+
+def test_gnss_only_heading_needs_a_turn_or_a_speed_change():
+    mon = IntegrityMonitor()
+    straight = _run(mon, 100, lambda k: _counts(k, headings=False))
+    assert straight[0] == DEGRADED and "heading not observable" in straight[1]
+    # a 30 deg turn at 10 m/s: the velocity changes by 5 m/s
+    turned = _run(mon, 30, lambda k: _counts(500 + k, headings=False), t0=100.0,
+                  velocity=lambda t: (10 * math.cos(math.radians(30)), 10 * math.sin(math.radians(30))))
+    assert turned == (NOMINAL, "consistent")
+
+
+def test_a_restart_holds_the_solution_degraded_while_it_reconverges():
+    cfg = IntegrityConfig()
+    mon = IntegrityMonitor(cfg)
+    _run(mon, 60, _counts)
+    restarted = lambda k: {**_counts(k), "restarts": 1, "last_restart": "IMU gap of 1.500 s"}   # noqa: E731
+    state, why = _run(mon, 10, restarted, t0=60.0)
+    assert state == DEGRADED and "IMU gap" in why
+    assert _run(mon, cfg.restart_hold_s + 5, restarted, t0=70.0)[0] == NOMINAL
+
+
+@pytest.mark.parametrize("nan", [math.nan, math.inf])
+def test_non_finite_velocities_do_not_count_as_a_turn(nan):
+    mon = IntegrityMonitor()
+    mon.on_velocity(0.0, 10.0, 0.0)
+    mon.on_velocity(0.2, nan, 0.0)
+    assert mon._excitation == 0.0
+
+
+# ----------------------------------------------------------------------------- end to end
+from benchmarks.integrity import Case, score, scenario_of, simulate_and_solve   # noqa: E402
+
+
+def test_a_missing_lever_arm_never_passes_as_nominal():
+    """The antenna 14.5 m from the IMU, the installer entered nothing: before, NOMINAL from 16 s
+    with 8-10 m of position error and 0.4 deg of tilt error."""
+    r = score(Case("omitted", lever_config="omitted"), seed=1, duration_s=150.0)
+    assert r["hmi_epochs"] == 0
+
+
+def test_a_clean_transit_with_dual_antenna_heading_is_nominal_within_30_s():
+    r = score(Case("transit"), seed=2, duration_s=90.0)
+    assert r["hmi_epochs"] == 0 and r["time_to_nominal_s"] <= 30.0
+    assert r["nominal_share_after_first"] > 0.99
+    assert r["fixes_accepted"] == 1.0 and r["velocities_accepted"] > 0.99
+
+
+def test_a_smoother_that_stops_producing_estimates_is_restarted(monkeypatch):
+    """Alive but silent (as after the IMU-gap loop): restarted after STUCK_S, DEGRADED meanwhile."""
+    from seapath.fusion import smoother as sm_mod
+    first = []
+    orig = sm_mod.GnssSmoother.add_imu
+
+    def add_imu(self, t, dtheta, dv):
+        out = orig(self, t, dtheta, dv)
+        if not first:
+            first.append(self)
+        return [] if self is first[0] and t[-1] > 40.0 else out
+
+    monkeypatch.setattr(sm_mod.GnssSmoother, "add_imu", add_imu)
+    scn, lever = scenario_of(Case("transit"), 3, 90.0)
+    r = simulate_and_solve(scn, lever, 90.0)
+    assert r["stats"]["smoother_stuck_restarts"] == 1
+    s = r["solution"]
+    health = {round(t, 1): h for t, h in zip(s.t.tolist(), s.health)}
+    assert health[39.0] == "NOMINAL"
+    assert all(health[round(t, 1)] != "NOMINAL" for t in (44.0, 50.0, 60.0))       # stuck, then re-converging
+    assert health[89.0] == "NOMINAL"
