@@ -28,7 +28,9 @@ against the stated accuracy:
 * **heading observability without a heading sensor**: GNSS position and velocity make
   heading observable only through horizontal acceleration, i.e. a change of the velocity
   vector (a turn, a speed change). Without accepted heading measurements in the window,
-  heading is NOMINAL only once the GNSS velocity has changed by ``heading_excitation_mps``
+  heading is NOMINAL only once the vessel's velocity (the smoother's, at the IMU, averaged
+  over 20 s so that waves and the antenna's swing on a mast do not count) has changed by
+  ``heading_excitation_mps``
   (2.5 m/s: a 13 deg turn at 11 m/s) since the smoother started, and the smoother's
   heading sigma is below ``heading_sigma_max_rad``. A DP vessel without a heading sensor
   is never NOMINAL on heading: nothing there makes it observable.
@@ -58,6 +60,7 @@ class IntegrityConfig:
     settle_s: float = 10.0                 # the smoother's own convergence, not counted in the window
     heading_excitation_mps: float = 2.5    # velocity change that makes heading observable from GNSS alone
     heading_sigma_max_rad: float = math.radians(1.0)         # as [mru] aligned_heading_sigma_deg
+    excitation_window_s: float = 20.0      # the velocity is averaged over this long (waves, the antenna's swing)
     heading_aided_s: float = 10.0          # heading measurements accepted this recently: heading is aided
 
 
@@ -76,7 +79,8 @@ class IntegrityMonitor:
         self._t_restart = -math.inf
         self._restart_why = ""
         self._warm = False
-        self._v0: tuple[float, float] | None = None       # horizontal GNSS velocity when the smoother (re)started
+        self._v0: tuple[float, float] | None = None       # mean velocity when the smoother (re)started
+        self._vel_window: deque[tuple[float, float, float]] = deque()
         self._excitation = 0.0                             # largest change of it since [m/s]
         self._heading_sigma = math.inf
         self.state, self.reason = ALIGNING, "no smoother estimate yet"
@@ -90,19 +94,13 @@ class IntegrityMonitor:
         self._t_fix = max(self._t_fix, t)
         self._t_first_fix = min(self._t_first_fix, t)
 
-    def on_velocity(self, t: float, v_north: float, v_east: float) -> None:
-        """A GNSS horizontal velocity [m/s]: how much the velocity vector has changed (heading excitation)."""
-        if not (math.isfinite(v_north) and math.isfinite(v_east)):
-            return
-        if self._v0 is None:
-            self._v0 = (v_north, v_east)
-        else:
-            self._excitation = max(self._excitation, math.hypot(v_north - self._v0[0], v_east - self._v0[1]))
-
     def on_estimate(self, t: float, counts: Mapping[str, float] | None, warm: bool,
-                    heading_sigma_rad: float = math.nan) -> None:
-        """An online smoother estimate for epoch ``t`` with the smoother's cumulative counts."""
+                    heading_sigma_rad: float = math.nan, vel_n: tuple[float, float] | None = None) -> None:
+        """An online smoother estimate for epoch ``t`` with the smoother's cumulative counts and its
+        horizontal velocity of the IMU [m/s] (for the heading excitation)."""
         self._t_estimate = max(self._t_estimate, t)
+        if vel_n is not None:
+            self._excite(t, float(vel_n[0]), float(vel_n[1]))
         self._warm = warm
         if math.isfinite(heading_sigma_rad):
             self._heading_sigma = heading_sigma_rad
@@ -126,6 +124,28 @@ class IntegrityMonitor:
         while self._counts and t - self._counts[0][0] > self.cfg.window_s:
             self._counts.popleft()
 
+    def _excite(self, t: float, v_north: float, v_east: float) -> None:
+        """How much the vessel's mean velocity has changed since the smoother started.
+
+        The mean over ``excitation_window_s`` (20 s) of the IMU's velocity: the waves' orbital
+        motion and, above all, the antenna's swing on its lever arm (3.5 m/s at 5 deg/s of roll on
+        40 m) average out; a turn or a speed change does not. The GNSS velocity itself would make
+        a DP vessel on a tall mast look "excited" and its heading observable.
+        """
+        if not (math.isfinite(v_north) and math.isfinite(v_east)):
+            return
+        w = self._vel_window
+        w.append((t, v_north, v_east))
+        while w and t - w[0][0] > self.cfg.excitation_window_s:
+            w.popleft()
+        if t - w[0][0] < 0.75 * self.cfg.excitation_window_s:
+            return
+        mean = (sum(x[1] for x in w) / len(w), sum(x[2] for x in w) / len(w))
+        if self._v0 is None:
+            self._v0 = mean
+        else:
+            self._excitation = max(self._excitation, math.hypot(mean[0] - self._v0[0], mean[1] - self._v0[1]))
+
     def restarted(self, t: float, why: str, new_smoother: bool = False) -> None:
         """The smoother (or the MRU core after an IMU gap) starts again at ``t``: re-converging.
         ``new_smoother``: a new instance, whose counts start again from zero."""
@@ -135,6 +155,7 @@ class IntegrityMonitor:
         self._restart_why = why
         self._counts.clear()
         self._v0, self._excitation = None, 0.0
+        self._vel_window.clear()
         self._heading_sigma = math.inf
 
     # ---------------------------------------------------------------- verdict

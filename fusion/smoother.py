@@ -6,8 +6,12 @@ paragraph proposes GNSS position and velocity combined with the MRU's
 navigation-frame acceleration, "the estimated vehicle acceleration bias will now
 represent the attitude error in the MRU". This module is that estimator as a
 factor graph: states at GNSS epochs, IMU preintegration between them, GNSS
-position and velocity at the antenna through the lever arm, external heading,
-robust noise, in an ``IncrementalFixedLagSmoother``. Its attitude, gyro and
+position and velocity at the antenna through the lever arm (itself a variable,
+estimated online: a missing or wrong one must not pass silently), external
+heading, robust noise, in an ``IncrementalFixedLagSmoother``. Its cumulative
+counts (accepted and rejected measurements, their normalised innovations,
+restarts, the lever arm's verdict) travel with each estimate to
+:mod:`seapath.fusion.integrity`. Its attitude, gyro and
 accelerometer bias estimates are fed back to the MRU core by the processor.
 
 Frame: ``n0`` is Earth-fixed Cartesian with NED axes at the first fix (the

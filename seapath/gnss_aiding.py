@@ -441,7 +441,8 @@ class GnssAiding:
         """
         self._t_checked = self._t_posted
         t0 = max(self._t_estimate, self._t_stuck_from, self._t_started, self._t_first_fix)
-        if self._t_fix_posted - t0 > self.STUCK_S and self._t_posted - self._t_fix_posted < self.STUCK_S:
+        if math.isfinite(self._t_started) and self._t_fix_posted - t0 > self.STUCK_S \
+                and self._t_posted - self._t_fix_posted < self.STUCK_S:
             # alive but silent: fixes go in and no estimate comes out (a smoother caught in a loop,
             # or one that rejects everything): a new one, as for a dead one
             why = f"no estimate for {self._t_fix_posted - t0:.0f} s while fixes arrive"
@@ -469,7 +470,6 @@ class GnssAiding:
 
     def on_velocity(self, v: GnssVelocity) -> None:
         self._post_at(v.t, "vel", v)
-        self.integrity.on_velocity(v.t, float(v.vel_n[0]), float(v.vel_n[1]))
 
     def on_course(self, c: CourseOverGround) -> None:
         """RMC/VTG: a horizontal velocity (no vertical component)."""
@@ -489,7 +489,7 @@ class GnssAiding:
             self.counters["smoother_estimates"] += 1
             self._t_estimate = max(self._t_estimate, e.t)
             sig_head = math.sqrt(e.cov_att_n[2, 2]) if e.cov_att_n is not None else math.nan
-            self.integrity.on_estimate(e.t, e.counts, e.warm, sig_head)
+            self.integrity.on_estimate(e.t, e.counts, e.warm, sig_head, (float(e.vel_n[0]), float(e.vel_n[1])))
             if not e.healthy:
                 # the count the GNSS inputs' health follows: disagreement with the fixes, not the warm-up
                 key = "smoother_unhealthy" if e.warm else "smoother_warming_up"
@@ -518,7 +518,12 @@ class GnssAiding:
         return out
 
     def stats(self) -> dict[str, float]:
-        return {**self.link.stats(), **{k: float(v) for k, v in self.counters.items()}}
+        out = {**self.link.stats(), **{k: float(v) for k, v in self.counters.items()}}
+        e = self.last
+        if e is not None and e.lever_b is not None and e.lever_sigma_m is not None:
+            out.update({f"lever_{a}": float(x) for a, x in zip("xyz", e.lever_b)})
+            out["lever_sigma"] = float(np.max(e.lever_sigma_m))
+        return out
 
     def close(self) -> None:
         self.link.close()

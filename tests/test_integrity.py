@@ -19,8 +19,7 @@ def _run(mon, seconds, counts_at, t0=0.0, velocity=lambda t: (10.0, 0.0)):
     for i in range(int(seconds * 5)):
         t = t0 + i * 0.2
         mon.on_fix(t)
-        mon.on_velocity(t, *velocity(t))
-        mon.on_estimate(t, counts_at(i + 1), warm=i >= 25, heading_sigma_rad=math.radians(0.05))
+        mon.on_estimate(t, counts_at(i + 1), warm=i >= 25, heading_sigma_rad=math.radians(0.05), vel_n=velocity(t))
         state = mon.evaluate(t)
     return state
 
@@ -74,11 +73,20 @@ def test_a_restart_holds_the_solution_degraded_while_it_reconverges():
     assert _run(mon, cfg.restart_hold_s + 5, restarted, t0=70.0)[0] == NOMINAL
 
 
+def test_an_antenna_swinging_on_a_mast_is_no_turn():
+    """DP in a seaway with the antenna 40 m up: its velocity swings by metres a second with the
+    roll, the vessel's mean velocity does not change: heading stays unobservable without a sensor."""
+    mon = IntegrityMonitor()
+    swing = lambda t: (3.5 * math.sin(2 * math.pi * t / 9.0), 0.4 * math.cos(2 * math.pi * t / 40.0))  # noqa: E731
+    state, why = _run(mon, 300, lambda k: _counts(k, headings=False), velocity=swing)
+    assert state == DEGRADED and "heading not observable" in why and not mon.heading_observable
+
+
 @pytest.mark.parametrize("nan", [math.nan, math.inf])
 def test_non_finite_velocities_do_not_count_as_a_turn(nan):
     mon = IntegrityMonitor()
-    mon.on_velocity(0.0, 10.0, 0.0)
-    mon.on_velocity(0.2, nan, 0.0)
+    for i in range(200):
+        mon.on_estimate(0.2 * i, None, True, vel_n=(10.0, 0.0) if i % 2 else (nan, 0.0))
     assert mon._excitation == 0.0
 
 
