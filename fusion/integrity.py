@@ -70,11 +70,12 @@ class IntegrityMonitor:
     def __init__(self, cfg: IntegrityConfig = IntegrityConfig()) -> None:
         self.cfg = cfg
         self._counts: deque[tuple[float, dict[str, float]]] = deque()
-        self._t_estimate = -math.inf
+        self._window: dict[str, float] = {}   # the counts' change over the window (made per estimate)
+        self.t_estimate = -math.inf        # the latest online estimate's epoch
         self._t_start = math.inf           # the first estimate
         self._last: dict[str, float] = {}  # the latest counts (the lever arm's verdict is in them)
-        self._t_fix = -math.inf
-        self._t_first_fix = math.inf
+        self.t_fix = -math.inf             # the latest and first fixes handed to the smoother
+        self.t_first_fix = math.inf
         self._restarts = 0.0
         self._t_restart = -math.inf
         self._restart_why = ""
@@ -85,20 +86,21 @@ class IntegrityMonitor:
         self._heading_sigma = math.inf
         self.state, self.reason = ALIGNING, "no smoother estimate yet"
         self.heading_observable = True     # False while heading is found unobservable (no heading sensor)
+        self.heading_aided = False         # heading measurements accepted in the last heading_aided_s
         self._headings_accepted = 0.0
         self._t_heading = -math.inf         # the latest estimate that brought an accepted heading
 
     # ---------------------------------------------------------------- inputs
     def on_fix(self, t: float) -> None:
         """A fix handed to the smoother (its time)."""
-        self._t_fix = max(self._t_fix, t)
-        self._t_first_fix = min(self._t_first_fix, t)
+        self.t_fix = max(self.t_fix, t)
+        self.t_first_fix = min(self.t_first_fix, t)
 
     def on_estimate(self, t: float, counts: Mapping[str, float] | None, warm: bool,
                     heading_sigma_rad: float = math.nan, vel_n: tuple[float, float] | None = None) -> None:
         """An online smoother estimate for epoch ``t`` with the smoother's cumulative counts and its
         horizontal velocity of the IMU [m/s] (for the heading excitation)."""
-        self._t_estimate = max(self._t_estimate, t)
+        self.t_estimate = max(self.t_estimate, t)
         if vel_n is not None:
             self._excite(t, float(vel_n[0]), float(vel_n[1]))
         self._warm = warm
@@ -123,6 +125,9 @@ class IntegrityMonitor:
         self._counts.append((t, dict(counts)))
         while self._counts and t - self._counts[0][0] > self.cfg.window_s:
             self._counts.popleft()
+        (_, a), (_, b) = self._counts[0], self._counts[-1]
+        self._window = {k: float(v) - float(a.get(k, 0.0)) for k, v in b.items() if isinstance(v, (int, float))} \
+            if len(self._counts) >= 2 else {}
 
     def _excite(self, t: float, v_north: float, v_east: float) -> None:
         """How much the vessel's mean velocity has changed since the smoother started.
@@ -154,6 +159,7 @@ class IntegrityMonitor:
         self._t_restart = t
         self._restart_why = why
         self._counts.clear()
+        self._window = {}
         self._v0, self._excitation = None, 0.0
         self._vel_window.clear()
         self._heading_sigma = math.inf
@@ -170,12 +176,12 @@ class IntegrityMonitor:
 
     def _classify(self, t: float) -> tuple[str, str]:
         c = self.cfg
-        if not math.isfinite(self._t_estimate):
-            if t - self._t_first_fix > c.stale_s:
-                return DEGRADED, f"fixes for {t - self._t_first_fix:.1f} s and no smoother estimate"
+        if not math.isfinite(self.t_estimate):
+            if t - self.t_first_fix > c.stale_s:
+                return DEGRADED, f"fixes for {t - self.t_first_fix:.1f} s and no smoother estimate"
             return ALIGNING, "no smoother estimate yet"
-        if self._t_fix - self._t_estimate > c.stale_s and t - self._t_fix < c.stale_s:
-            return DEGRADED, f"no smoother estimate for {self._t_fix - self._t_estimate:.1f} s while fixes arrive"
+        if self.t_fix - self.t_estimate > c.stale_s and t - self.t_fix < c.stale_s:
+            return DEGRADED, f"no smoother estimate for {self.t_fix - self.t_estimate:.1f} s while fixes arrive"
         if not self._warm:
             return (ALIGNING, "smoother warming up") if not math.isfinite(self._t_restart) else (
                 DEGRADED, f"smoother warming up after: {self._restart_why}")
@@ -190,9 +196,8 @@ class IntegrityMonitor:
         if not last.get("lever_known", 1.0):
             return DEGRADED, f"antenna lever arm not configured: being estimated (1-sigma " \
                              f"{last.get('lever_sigma', math.inf):.2f} m)"
-        if len(self._counts) >= 2:
-            (_, a), (_, b) = self._counts[0], self._counts[-1]
-            d = {k: float(v) - float(a.get(k, 0.0)) for k, v in b.items() if isinstance(v, (int, float))}
+        d = self._window
+        if d:
             for kind, label in KINDS:
                 n, rej = d.get(kind, 0.0), d.get(f"{kind}_rejected", 0.0)
                 if n >= c.min_count and (n - rej) < c.min_accepted * n:

@@ -50,7 +50,7 @@ from numpy.typing import NDArray
 from . import earth
 from .gnss_factors import heading_factor, position_lever_factor, velocity_factor, velocity_lever_factor
 from .earth import C_ne_point, ecef_to_lla_point, gravity_point, lla_to_ecef_point
-from .smoother_terms import RateHistory, first_true, hann_mean, line_at_zero, rotation_compensated
+from .smoother_terms import RateHistory, first_true, hann_mean, line_at_zero, rate_over_ground_b, rotation_compensated
 from .smoother_types import SmootherConfig, SmootherEstimate
 from .smoother_window import WindowPolicy
 from .types import GnssFix, GnssVelocity, Heading
@@ -291,16 +291,16 @@ class GnssSmoother:
             w = h.w[-1] if len(h) else np.zeros(3)
         return w - self.bias.gyroscope()
 
-    def _flush_velocities(self, graph: gtsam.NonlinearFactorGraph, force: bool = False) -> None:
-        """Velocity factors of earlier states whose hull-rate window the IMU has passed (all with ``force``)."""
+    def _flush_velocities(self, graph: gtsam.NonlinearFactorGraph) -> None:
+        """Velocity factors of earlier states whose hull-rate window the IMU has passed."""
         if not self._vel_waiting:
             return
         t_ready = self.t_imu - 0.5 * self.cfg.lever_rate_window_s + 1e-6
         keep = []
         for item in self._vel_waiting:
             j, t_j, ep, pred_v, R, C = item
-            if t_j <= t_ready or force:
-                w_b = self._hull_rate(t_j) - R.T @ self._w_ie_n0       # over ground: without the Earth rate
+            if t_j <= t_ready:
+                w_b = rate_over_ground_b(self._hull_rate(t_j), R, self._w_ie_n0)
                 self._add_velocity_factor(graph, ep, j, pred_v, R, w_b, t_j, C)
             else:
                 keep.append(item)

@@ -21,8 +21,13 @@ def lever_velocity_b(w_ib_b: Array, R_n0b: Array, w_ie_n0: Array, lever_b: Array
     ``(w_ib - C_bn0 w_ie) x L``: the gyro senses the Earth rate as well, which does not move
     the antenna over the ground (7.3e-5 rad/s on an 18 m arm: 1.3 mm/s, turning with heading).
     """
-    w = np.asarray(w_ib_b - R_n0b.T @ w_ie_n0, dtype=float).tolist()
+    w = rate_over_ground_b(w_ib_b, R_n0b, w_ie_n0).tolist()
     return np.array(cross(w, np.asarray(lever_b, dtype=float).tolist()))     # np.cross's products, no set-up
+
+
+def rate_over_ground_b(w_ib_b: Array, R_n0b: Array, w_ie_n0: Array) -> Array:
+    """The body rate that moves a lever arm over the ground: the gyro's ``w_ib`` without the Earth rate (3,)."""
+    return np.asarray(w_ib_b - R_n0b.T @ w_ie_n0, dtype=float)
 
 
 def rotation_compensated(dtheta_b: Array, dv_b: Array) -> Array:

@@ -320,10 +320,8 @@ class GnssAiding:
         self.counters = {"smoother_estimates": 0, "smoother_feedback": 0}
         self._t_checked = -math.inf                     # sensor time the worker was last seen alive
         self.integrity = IntegrityMonitor()             # the smoother's own consistency (fusion.integrity)
-        self._t_fix_posted = -math.inf                  # the latest fix handed to the smoother
-        self._t_first_fix = math.inf                    # the first
         self._t_started = -math.inf                     # the smoother's first input
-        self._t_estimate = -math.inf                    # the epoch of the latest online estimate applied
+        self._t_stuck_from = -math.inf                  # the latest stuck restart (its silence counts once)
 
     @staticmethod
     def config(cfg: Any) -> SmootherConfig:
@@ -430,7 +428,6 @@ class GnssAiding:
 
     CHECK_S = 1.0       # how often (sensor time) settle() looks whether the smoother process is alive
     STUCK_S = 10.0      # fixes handed over and no estimate for this long: the smoother is restarted
-    _t_stuck_from = -math.inf    # the latest such restart (its silence is not counted twice)
 
     def _supervise(self) -> None:
         """A smoother process that died (a crash in gtsam, killed) is started anew.
@@ -440,12 +437,13 @@ class GnssAiding:
         fixes through; the new smoother starts from the MRU's attitude, as at start-up.
         """
         self._t_checked = self._t_posted
-        t0 = max(self._t_estimate, self._t_stuck_from, self._t_started, self._t_first_fix)
-        if math.isfinite(self._t_started) and self._t_fix_posted - t0 > self.STUCK_S \
-                and self._t_posted - self._t_fix_posted < self.STUCK_S:
+        mon = self.integrity                             # it keeps the times of fixes and estimates
+        t0 = max(mon.t_estimate, self._t_stuck_from, self._t_started, mon.t_first_fix)
+        if math.isfinite(self._t_started) and mon.t_fix - t0 > self.STUCK_S \
+                and self._t_posted - mon.t_fix < self.STUCK_S:
             # alive but silent: fixes go in and no estimate comes out (a smoother caught in a loop,
             # or one that rejects everything): a new one, as for a dead one
-            why = f"no estimate for {self._t_fix_posted - t0:.0f} s while fixes arrive"
+            why = f"no estimate for {mon.t_fix - t0:.0f} s while fixes arrive"
             log.error("smoother stuck (%s); starting a new one", why)
             self.counters["smoother_stuck_restarts"] = self.counters.get("smoother_stuck_restarts", 0) + 1
         elif getattr(self.link, "alive", True):
@@ -464,8 +462,6 @@ class GnssAiding:
 
     def on_fix(self, fix: GnssFix) -> None:
         self._post_at(fix.t, "fix", fix)
-        self._t_fix_posted = max(self._t_fix_posted, fix.t)
-        self._t_first_fix = min(self._t_first_fix, fix.t)
         self.integrity.on_fix(fix.t)
 
     def on_velocity(self, v: GnssVelocity) -> None:
@@ -487,7 +483,6 @@ class GnssAiding:
                 self.delayed.append(e)
                 continue
             self.counters["smoother_estimates"] += 1
-            self._t_estimate = max(self._t_estimate, e.t)
             sig_head = math.sqrt(e.cov_att_n[2, 2]) if e.cov_att_n is not None else math.nan
             self.integrity.on_estimate(e.t, e.counts, e.warm, sig_head, (float(e.vel_n[0]), float(e.vel_n[1])))
             if not e.healthy:

@@ -243,6 +243,7 @@ class Processor:
                            Heading: "heading", SpeedLog: "speedlog"}
         self._last_rate_b: Array | None = None
         self._gaps_seen, self._t_gap = 0, -math.inf      # the MRU core's IMU gaps (_integrity)
+        self._lever_from: Any = None                     # the estimate the snapshot's lever arm came from
         self.defer_motion = False      # the daemon: finish() completes each segment after its telegrams
         self._unfinished: tuple[SolutionBlock, tuple] | None = None
         self._to_smoother_imu: tuple[Array, Any] | None = None   # the last segment's increments, not yet handed over
@@ -501,7 +502,8 @@ class Processor:
         s.integrity, s.integrity_reason = self._integrity(s.t)
         s.heading_observable = self.gnss is None or self.gnss.integrity.heading_observable
         last = self.gnss.last if self.gnss is not None else None
-        if last is not None and last.lever_b is not None:
+        if last is not None and last is not self._lever_from and last.lever_b is not None:
+            self._lever_from = last                       # a new estimate (2 a second, not every sample)
             s.lever_arm_m = tuple(float(x) for x in last.lever_b)
             s.lever_arm_sigma_m = float(np.max(last.lever_sigma_m)) if last.lever_sigma_m is not None else math.nan
 
@@ -545,14 +547,12 @@ def psxn20_quality(s: Snapshot) -> tuple[int, int, int, int]:
     height = horiz
     if s.status == LEVELLING or not math.isfinite(s.heading):
         head, rp = 2, 2
-    elif not s.heading_observable:            # GNSS alone before a turn (fusion.integrity)
-        rp = 0 if s.status == NOMINAL else 1
-        head = 2
-        if s.imu_health != "NOMINAL":
-            rp = max(rp, 1)
     else:
         rp = 0 if s.status == NOMINAL else 1
-        head = 0 if (s.status == NOMINAL and s.heading_aided) else (1 if s.heading_known else 2)
+        if not s.heading_observable:          # GNSS alone before a turn (fusion.integrity)
+            head = 2
+        else:
+            head = 0 if (s.status == NOMINAL and s.heading_aided) else (1 if s.heading_known else 2)
         if s.imu_health != "NOMINAL":
             rp, head = max(rp, 1), max(head, 1)
     return horiz, height, head, rp
