@@ -14,7 +14,8 @@ errors <= 10 m.
 
 What was found (README row; figures from this command): from the aided attitude at
 the start of an outage, integrating the recorded gyros alone (the smoother's biases
-removed, no erection) reproduces the core's attitude through the outage to 0.05 deg,
+removed, no erection) reproduces the core's attitude through the outage (roll to 0.05,
+pitch and heading to 0.3 deg),
 and it departs from the GNSS-aided attitude by about 1 deg within 5-10 s, in the
 90 deg turn of the first outage and the hard braking of the third; integrating the
 accelerometers with the aided attitude instead stays within 0.35 m/s over 30 s.
