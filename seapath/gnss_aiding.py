@@ -50,6 +50,7 @@ from .fusion.rotation import quat_to_dcm_point
 from .fusion.navigator import PositionTracker
 from .fusion.smoother import GnssSmoother, SmootherConfig, SmootherEstimate
 from .fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading
+from .lifeline import exit_with_parent
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -116,6 +117,7 @@ WORKER_NICE = 5     # the smoother process yields the CPU to the 200 Hz path (it
 
 
 def _worker(cfg: SmootherConfig, inq: Any, outq: Any, cpus: frozenset[int] | None = None) -> None:
+    exit_with_parent()
     try:
         os.nice(WORKER_NICE)
     except OSError:       # not allowed here: run at the daemon's priority

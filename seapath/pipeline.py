@@ -32,6 +32,7 @@ from typing import Any
 
 from . import config as config_mod
 from .errors import SeapathError
+from .lifeline import exit_with_parent
 from .processor import MotionChain, MotionInputs, SolutionBlock
 from .solution import SolutionWriter
 
@@ -46,6 +47,7 @@ class PipelineError(SeapathError):
 
 def _serve(data: Any, status: Any, others: tuple, cfg: config_mod.Config, path: str) -> None:
     """The worker: complete and write blocks until ``None``; report the rows or the error."""
+    exit_with_parent()
     signal.signal(signal.SIGINT, signal.SIG_IGN)      # the main process decides (Ctrl-C ends it)
     for conn in others:                               # inherited ends of the main process (fork)
         conn.close()

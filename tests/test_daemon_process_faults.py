@@ -203,6 +203,12 @@ def test_kill_9_leaves_a_recording_readable_to_the_last_second(live, tmp_path: P
     d.proc.wait(timeout=5)
     d.emitter.stop()
     assert d.proc.returncode == -signal.SIGKILL
+    # nothing it started stays behind (the smoother process, multiprocessing's resource
+    # tracker): the workers watch their parent (seapath.lifeline); generous, not a race
+    deadline = time.monotonic() + 30.0
+    while (left := d.group_alive()) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not left, f"left behind after kill -9: {[Path(f'/proc/{p}/cmdline').read_bytes()[:80] for p in left]}"
 
     rec = recording_dir(d.logs)
     ticks, data, warnings = read_ticks(rec)
