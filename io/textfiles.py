@@ -8,7 +8,8 @@ wrong, say exactly where and what was expected.
 Common rules for all formats
 ----------------------------
 * One record per line, fields separated by whitespace (spaces or tabs,
-  CR LF or LF line ends). Lines that are blank or whose first non-blank
+  LF, CR LF or CR-only line ends; a UTF-8 byte order mark is dropped). A file
+  without a data line is an error. Lines that are blank or whose first non-blank
   character is ``#`` are comments and may appear anywhere (no trailing
   comments after data on the same line).
 * ``t`` is the sensor time [s] (e.g. GPST seconds of week); it must strictly
@@ -143,6 +144,19 @@ class _Table:
         return self.where.fail(int(row), message)
 
 
+BOM = b"\xef\xbb\xbf"
+
+
+def _plain_lines(blob: bytes) -> bytes:
+    """The file with a UTF-8 byte order mark (as some Windows editors write) dropped and
+    CR-only line ends (old Macs, some loggers) made LF; CR LF stays (CR is stripped per line)."""
+    if blob.startswith(BOM):
+        blob = blob[len(BOM):]
+    if b"\r" in blob and b"\n" not in blob:
+        blob = blob.replace(b"\r", b"\n")
+    return blob
+
+
 def _data_lines(blob: bytes) -> tuple[list[list[bytes]], list[int], list[bytes]]:
     """Split a file into token lists, 1-based line numbers and raw lines, skipping comments."""
     rows, numbers, raws = [], [], []
@@ -212,11 +226,15 @@ def _read_table(path: PathLike, spec: _Spec) -> _Table:
             blob = fh.read()
     except OSError as e:
         raise InputFormatError(f"cannot read file: {e.strerror}", source) from None
+    blob = _plain_lines(blob)
     values = _fast_values(blob, spec)
     if values is not None:
         return _Table(_Where(source, blob), values)
     rows, numbers, raws = _data_lines(blob)
     where = _Where(source, blob, (numbers, raws))
+    if not rows:
+        raise InputFormatError(f"no data lines ({'an empty file' if not blob.strip() else 'only comments'}); "
+                               f"{spec.expected()}", source)
     ncols = _check_counts(rows, spec, where)
     try:
         values = np.array(rows, dtype=float).reshape(len(rows), ncols)
@@ -421,12 +439,24 @@ def iter_nmea_log(log: PathLike | BinaryIO) -> Iterator[tuple[float, str]]:
         yield from _iter_log_lines(log, str(getattr(log, "name", "<stream>")))
 
 
+def _log_lines(fh: BinaryIO) -> Iterator[bytes]:
+    """The lines of a log without their ends: LF, CR LF or CR-only, a UTF-8 BOM dropped."""
+    first = True
+    for chunk in fh:
+        if first and chunk.startswith(BOM):
+            chunk = chunk[len(BOM):]
+        first = False
+        chunk = chunk.rstrip(b"\r\n")
+        yield from chunk.split(b"\r") if b"\r" in chunk else (chunk,)
+
+
 def _iter_log_lines(fh: BinaryIO, source: str) -> Iterator[tuple[float, str]]:
     last = -math.inf
-    for number, line in enumerate(fh, 1):
-        line = line.rstrip(b"\r\n")
+    comments = False
+    for number, line in enumerate(_log_lines(fh), 1):
         parts = line.lstrip(b" \t").split(None, 1)
         if not parts or parts[0].startswith(b"#"):
+            comments = comments or bool(parts)
             continue
         t = _time_tag(parts[0], source, number, line)
         if t < last:
@@ -434,6 +464,9 @@ def _iter_log_lines(fh: BinaryIO, source: str) -> Iterator[tuple[float, str]]:
                                    source, number, line)
         last = t
         yield t, (parts[1].decode("latin-1") if len(parts) > 1 else "")
+    if last == -math.inf:
+        raise InputFormatError(f"no data lines ({'only comments' if comments else 'an empty file'}); "
+                               "expected a time tag [s] then an NMEA sentence per line", source)
 
 
 def decode_nmea_log(log: PathLike | BinaryIO,

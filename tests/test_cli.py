@@ -74,6 +74,16 @@ def test_bad_file_names_file_and_line(tmp_path):
     assert f"{bad}:3:" in r.stderr and "expected 7 or 11" in r.stderr
 
 
+@pytest.mark.parametrize("text, why", [("", "an empty file"), ("# t dtheta dv\n# nothing\n", "only comments")])
+def test_an_imu_file_without_data_exits_2(tmp_path, text, why):
+    """It used to exit 0 with an empty solution."""
+    bad = tmp_path / "imu.txt"
+    bad.write_text(text)
+    r = seapath("replay", "--imu", bad, "--solution", tmp_path / "s.csv", "--no-progress")
+    assert r.returncode == 2 and f"no data lines ({why})" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
+
+
 @pytest.mark.parametrize("args, words", [
     (["replay", "--imu", "x", "--solution", "y", "--aiding", "gps"], "expected 'none' or a comma-separated"),
     (["replay", "--imu", "x", "--solution", "y", "--lever-arm-antenna", "1,2"], "expected three finite"),

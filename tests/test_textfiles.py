@@ -151,9 +151,33 @@ def test_imu_forward_jump_is_a_warning(tmp_path: Path) -> None:
 
 
 def test_empty_and_missing_files(tmp_path: Path) -> None:
-    assert len(read_imu(write(tmp_path, "# only a comment\n"))) == 0
+    """A file without data is a mistake, not an empty run (a replay of one exited 0)."""
+    for text, why in (("", "an empty file"), ("\n\n", "an empty file"), ("# only a comment\n", "only comments")):
+        for reader in (read_imu, read_gnss_positions, read_gnss_velocities):
+            with pytest.raises(InputFormatError, match=f"no data lines \\({why}\\)"):
+                reader(write(tmp_path, text))
+        with pytest.raises(InputFormatError, match=f"no data lines \\({why}\\)"):
+            list(iter_nmea_log(write(tmp_path, text)))
     with pytest.raises(InputFormatError, match="cannot read file"):
         read_imu(tmp_path / "absent.txt")
+
+
+def test_cr_only_line_ends_and_a_byte_order_mark(tmp_path: Path) -> None:
+    lines = ["# t dtheta dv", "0.01 0 0 0 0 0 -0.098", "0.02 0 0 0 0 0 -0.098", "0.03 0 0 0 0 0 -0.098"]
+    for raw in ("\r".join(lines).encode(), b"\xef\xbb\xbf" + "\n".join(lines).encode(),
+                b"\xef\xbb\xbf" + "\r\n".join(lines).encode()):
+        path = tmp_path / "imu.txt"
+        path.write_bytes(raw)
+        assert list(read_imu(path).t) == [0.01, 0.02, 0.03]
+    bad = "\r".join(lines[:3] + ["0.02 0 0 0 0 0 -0.098"])       # line numbers count CR-only ends
+    with pytest.raises(InputFormatError, match=r"f.txt:4: expected time to increase"):
+        read_imu(write(tmp_path, bad))
+    log = ["# t sentence", "1.0 $GPHDT,10.0,T*0C", "2.0 $GPHDT,11.0,T*0D"]
+    for raw in ("\r".join(log).encode(), b"\xef\xbb\xbf" + "\n".join(log).encode()):
+        path = tmp_path / "nmea.txt"
+        path.write_bytes(raw)
+        assert [t for t, _ in iter_nmea_log(path)] == [1.0, 2.0]
+        assert [s for _, s in iter_nmea_log(path)][1] == "$GPHDT,11.0,T*0D"
 
 
 # ---------------------------------------------------------------- GNSS formats
