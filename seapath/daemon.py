@@ -328,8 +328,14 @@ class Daemon:
         return ok, bad
 
     def _log_health(self, source: SimulatorSource | LiveSource, publisher: Publisher) -> None:
-        """Refresh :attr:`health` (states, inputs, recording, outputs, latency) and log it."""
-        self.health = {**source.health(), "outputs": publisher.health()}
+        """Refresh :attr:`health` and log it."""
+        log.info("health: %s", self.refresh_health(source, publisher))
+
+    def refresh_health(self, source: SimulatorSource | LiveSource, publisher: Publisher) -> dict:
+        """:attr:`health` made anew (states, inputs, recording, outputs, latency, smoother), with
+        ``t`` the sensor time it was made at; logged every minute, published with each zenoh status."""
+        self.health = {"t": self._proc.snapshot.t if self._proc is not None else math.nan,
+                       **source.health(), "outputs": publisher.health()}
         if self.states is not None:
             self.health["states"] = self.states.report()
         if source.live:
@@ -342,7 +348,7 @@ class Daemon:
             self.health["zenoh"] = self._link.health()
         if self._proc is not None and self._proc.gnss is not None:
             self.health["smoother"] = self._proc.gnss.stats()
-        log.info("health: %s", self.health)
+        return self.health
 
     def _solution_writer(self) -> SolutionWriter | None:
         if not self.cfg.log.solution_file:
@@ -497,7 +503,7 @@ class _Loop:
             joined = self._take_blocks()
         self._write_solution(joined, now)
         if d._link and batch:
-            d._link.push(joined, s, d.health)
+            d._link.push(joined, s, lambda: d.refresh_health(self.source, self.publisher))
         if now - self.last_status >= self.cfg.log.status_interval_s:
             self.last_status = now
             ok, bad = d._nmea_counts(self.decoder, self.source)

@@ -110,6 +110,25 @@ def num(x: float, digits: int = 6) -> float | None:
     return round(x, digits) if math.isfinite(x) else None
 
 
+def strict(obj: Any) -> Any:
+    """A copy of ``obj`` that is strict JSON: non-finite numbers become None (``null``), tuples
+    lists, numpy scalars Python numbers. Copied in the daemon's thread, so the publisher never
+    serialises a dict that the loop is changing."""
+    if isinstance(obj, dict):
+        return {str(k): strict(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [strict(v) for v in obj]
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    if obj is None or isinstance(obj, str):
+        return obj
+    return str(obj)
+
+
 def decimate(t: np.ndarray, rate_hz: float, last_slot: int | None,
              dt_s: float = 0.0) -> tuple[np.ndarray, int | None]:
     """Indices of the samples that open a new ``1/rate_hz`` slot of sensor time, and the last slot.
@@ -179,12 +198,18 @@ class ZenohLink:
     def start(self) -> None:
         self._thread.start()
 
-    def push(self, sol: SolutionBlock | None, s: Snapshot, health: dict | None = None) -> None:
-        """Queue one block (called once per daemon loop step; O(1), never blocks)."""
+    def push(self, sol: SolutionBlock | None, s: Snapshot,
+             health: dict | Callable[[], dict] | None = None) -> None:
+        """Queue one block (called once per daemon loop step; O(1), never blocks).
+
+        ``health`` (the daemon's health: inputs, outputs, states, smoother), or a function
+        that makes it anew: called only when a ``status`` is due, so that status carries
+        the health of that moment, at ``status_rate_hz``.
+        """
         status = heave = None
         if math.isfinite(s.t) and s.t >= self._next_status_t:
             self._next_status_t = s.t + 1.0 / self.section.status_rate_hz - 1e-6   # block ends: float-safe
-            status = self._status(s, health or {})
+            status = self._status(s, (health() if callable(health) else health) or {})
         if math.isfinite(s.t) and s.t >= self._next_heave_t:
             self._next_heave_t = s.t + 1.0 / self.section.nav_rate_hz - 1e-6
             heave = self._heave(s)
@@ -212,7 +237,7 @@ class ZenohLink:
         self.close()
 
     def _status(self, s: Snapshot, health: dict) -> dict:
-        return {"v": PAYLOAD_VERSION, **self._ids, "t": num(s.t), "utc": num(s.utc, 3), "state": s.status,
+        return strict({"v": PAYLOAD_VERSION, **self._ids, "t": num(s.t), "utc": num(s.utc, 3), "state": s.status,
                 "heading_known": s.heading_known, "heading_aided": s.heading_aided,
                 "heave_settled": s.heave_settled, "surge_sway_settled": s.surge_sway_settled,
                 "gga_quality": s.quality, "nsat": s.nsat, "hdop": num(s.hdop, 2),
@@ -223,7 +248,7 @@ class ZenohLink:
                 "integrity": s.integrity, "integrity_reason": s.integrity_reason,
                 "lever_arm_antenna_m": [num(x, 3) for x in s.lever_arm_m],
                 "lever_arm_antenna_sigma_m": num(s.lever_arm_sigma_m, 3),
-                "counters": dict(s.counters), "health": health}
+                "counters": s.counters, "health": health})
 
     def _heave(self, s: Snapshot) -> dict:
         return {"v": PAYLOAD_VERSION, **self._ids, "t": num(s.t), "utc": num(s.utc, 3),
@@ -324,8 +349,8 @@ class ZenohLink:
         if item.heave is not None:
             messages.append(("heave", item.heave))
         if item.status is not None:
-            item.status["link"] = self.health()
-            self._status_json = json.dumps(item.status, default=str)
+            item.status["link"] = strict(self.health())
+            self._status_json = json.dumps(item.status, allow_nan=False)
         for key, msg in messages:
             self._yield()
             self._put(pubs, key, json.dumps(msg))

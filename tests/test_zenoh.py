@@ -84,6 +84,14 @@ def test_payload_version_1_fields_units_and_nulls() -> None:
     assert nav[0]["lat_deg"] == pytest.approx(math.degrees(1.0)) and nav[0]["sigma_roll_deg"] == pytest.approx(0.1)
     json.dumps(item.heave, allow_nan=False)            # NaN is null: strict JSON
     json.dumps(item.status, allow_nan=False)
+    health = {"inputs": {"gnss": {"pps_sentence_latency_s": math.nan, "lag": np.float64(np.inf),
+                                  "n": np.int64(3), "ok": np.bool_(True), "where": ("a", 1.5)}}}
+    link._next_status_t = -math.inf
+    link.push(None, snap, lambda: health)
+    status = link._queue.get_nowait().status
+    assert status["health"]["inputs"]["gnss"] == {"pps_sentence_latency_s": None, "lag": None, "n": 3,
+                                                  "ok": True, "where": ["a", 1.5]}
+    json.dumps(status, allow_nan=False)
 
 
 def test_full_queue_drops_and_counts_without_blocking() -> None:
@@ -250,6 +258,26 @@ def test_queries_answered(unit: tuple[subprocess.Popen, Probe, int]) -> None:
     s = probe.query("status")
     assert s["v"] == 1 and s["state"] in ("LEVELLING", "ALIGNING", "NOMINAL") and "counters" in s
     assert s["link"]["state"] == "up"
+
+
+def _no_nan(name: str) -> None:
+    raise AssertionError(f"status is not strict JSON: {name}")
+
+
+def test_status_is_strict_json_with_the_health_of_the_moment(unit: tuple[subprocess.Popen, Probe, int]) -> None:
+    """NaN in status (a latency not yet known) broke strict JSON clients, and its health part
+    was refreshed only with the health log, once a minute."""
+    _, probe, _ = unit
+    first = None
+    for _ in range(2):
+        replies = [r for r in probe.session.get(f"{BASE}/status", timeout=3.0) if r.ok is not None]
+        s = json.loads(replies[0].ok.payload.to_string(), parse_constant=_no_nan)
+        assert {"states", "outputs", "t"} <= set(s["health"]), s["health"].keys()
+        assert abs(s["health"]["t"] - s["t"]) < 0.05, (s["health"]["t"], s["t"])   # made with this status
+        if first is None:
+            first = s
+            time.sleep(2.5)           # status_rate_hz 1: a later status (sensor time), not a wall-clock bound
+    assert s["t"] > first["t"] and s["health"]["t"] > first["health"]["t"]
 
 
 def test_console_once_json(unit: tuple[subprocess.Popen, Probe, int]) -> None:
