@@ -57,7 +57,7 @@ from .recording import NavStepper, build_health, gnss_inputs, input_specs
 from .scheduling import RealtimeThreads, WakeLatency
 from .solution import DelayedWriter, SolutionWriter, delayed_path
 from .sources import LiveSource, SimulatorSource, SourceBlock
-from .zenoh_link import ZenohLink
+from .zenoh_link import ZenohLink, check_zenoh
 
 log = logging.getLogger(__name__)
 DEG = 180.0 / math.pi
@@ -182,6 +182,8 @@ def check_runtime(cfg: config_mod.Config) -> None:
         for sec, spec in zip(cfg.input, specs):
             make_reader(sec, spec.name)
     build_health(cfg, time.monotonic)
+    if cfg.zenoh.enabled:
+        check_zenoh(cfg)
     cpu = cfg.scheduling.realtime_cpu
     if cpu >= 0 and hasattr(os, "sched_getaffinity") and cpu not in os.sched_getaffinity(0):
         raise config_mod.ConfigError(f"[scheduling] realtime_cpu: expected one of the CPUs this process may use "

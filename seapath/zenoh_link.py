@@ -90,6 +90,19 @@ def base_key(cfg: config_mod.Config) -> str:
     return f"{prefix}/{v.name}/{v.unit}"
 
 
+def check_zenoh(cfg: config_mod.Config) -> None:
+    """What ``[zenoh]`` needs beyond the schema, for ``check-config`` and ``run`` alike: the
+    key names, and a ``config_json5`` zenoh can read (raises ConfigError naming the key)."""
+    from .errors import ConfigError
+    base_key(cfg)
+    try:
+        zenoh_config(cfg.zenoh)
+    except ImportError as e:
+        raise ConfigError(f"[zenoh] enabled: the zenoh package is not importable ({e})") from None
+    except Exception as e:                      # zenoh.ZError: the json5 text and where it failed
+        raise ConfigError(f"[zenoh] config_json5: zenoh cannot read it: {e}") from None
+
+
 def zenoh_config(section: config_mod.ZenohSection) -> Any:
     """The session configuration: ``config_json5`` if given, else peer mode on loopback, no multicast."""
     import zenoh

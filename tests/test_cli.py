@@ -107,6 +107,24 @@ def test_check_config_names_section_and_key(tmp_path):
     assert r.returncode == 2 and "[aiding] speed_log: unknown key" in r.stderr
 
 
+@pytest.mark.parametrize("toml, words", [
+    ('[vessel]\nname = "MV/Aurora"\n', "[vessel] name: expected a zenoh key chunk"),
+    ('[zenoh]\nkey_prefix = "a/**"\n', "[zenoh] key_prefix: expected a key expression without wildcards"),
+    ("[zenoh]\nconfig_json5 = '{mode: '\n", "[zenoh] config_json5: zenoh cannot read it"),
+])
+def test_check_config_refuses_what_run_refuses(tmp_path, toml, words):
+    """check-config said OK to these, which run then refused (one validation for both)."""
+    bad = tmp_path / "bad.toml"
+    bad.write_text(toml + f'[log]\ndirectory = "{tmp_path}"\n')
+    for args in (("check-config", bad), ("run", "--config", bad, "--duration", "1")):
+        r = seapath(*args)
+        assert r.returncode == 2 and words in r.stderr, (args, r.returncode, r.stderr[-500:])
+        assert "Traceback" not in r.stderr
+    bad.write_text(toml + '[zenoh]\nenabled = false\n' if "[zenoh]" not in toml
+                   else toml.replace("[zenoh]\n", "[zenoh]\nenabled = false\n"))
+    assert seapath("check-config", bad).returncode == 0          # not used: not checked
+
+
 def test_run_writes_valid_telegrams_at_20_hz(tmp_path):
     cfg = tmp_path / "fast.toml"
     cfg.write_text(f'[source]\nrealtime = false\n[log]\ndirectory = "{tmp_path / "logs"}"\n')
