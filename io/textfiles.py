@@ -12,11 +12,12 @@ Common rules for all formats
   without a data line is an error. Lines that are blank or whose first non-blank
   character is ``#`` are comments and may appear anywhere (no trailing
   comments after data on the same line).
-* ``t`` is the sensor time [s] (e.g. GPST seconds of week); it must strictly
+* ``t`` is the sensor time [s] (e.g. GPST seconds of week), within +-1e10 s; it must strictly
   increase from one data line to the next (NMEA logs: must not decrease).
   A forward jump larger than ``max_gap_s`` is allowed but reported in the
   ``warnings`` of the result.
-* Numbers are decimal or scientific notation. Any error raises
+* Numbers are decimal or scientific notation; the physical limits are those of
+  :mod:`seapath.fusion.plausible`. Any error raises
   :class:`~seapath.errors.InputFormatError` naming the file, the 1-based line
   number and what was expected versus found, with the raw line.
 
@@ -28,21 +29,22 @@ IMU increments (:func:`read_imu`), 7 or 11 columns, all finite::
 
   rad and m/s accumulated over (t_prev, t] in the body frame FRD; temperature
   in deg C; magnetic flux density in **nT** (converted to tesla on reading).
+  Increments beyond 50 rad/s or 50 g over their interval are errors.
   Without the optional columns, temperature and mag are nan.
 
 GNSS position (:func:`read_gnss_positions`), 7 columns::
 
     t lat_deg lon_deg h_m sigma_n_m sigma_e_m sigma_d_m
 
-  geodetic latitude [-90, 90] and longitude [-180, 360) in degrees (converted to
-  radians), ellipsoidal height, 1-sigma NED [m]. A sigma is > 0 or ``nan``
+  geodetic latitude [-89.9, 89.9] and longitude [-180, 360) in degrees (converted to
+  radians), ellipsoidal height [-1e4, 1e5] m, 1-sigma NED in [1e-4, 1e4] m or ``nan``
   (unknown); t, lat, lon, h must be finite.
 
 GNSS velocity (:func:`read_gnss_velocities`), 7 columns::
 
     t v_n v_e v_d sigma_vn sigma_ve sigma_vd
 
-  NED velocity [m/s] and 1-sigma [m/s]; sigmas > 0 or ``nan``.
+  NED velocity [m/s], speed at most 100 m/s, and 1-sigma in [1e-4, 100] m/s or ``nan``.
 
 Time-tagged NMEA log (:func:`iter_nmea_log`)::
 
@@ -65,6 +67,7 @@ from typing import BinaryIO, Iterable, Iterator, Sequence
 import numpy as np
 
 from seapath.errors import InputFormatError
+from seapath.fusion import plausible
 from seapath.fusion.types import GnssFix, GnssVelocity, ImuSample
 from seapath.io.nmea_in import NmeaDecoder
 from seapath.io.nmea_records import Decoded, Rejection
@@ -257,14 +260,15 @@ def _require_finite(table: _Table, cols: Iterable[int], names: Sequence[str]) ->
                               f"number, found {float(value)!r}")
 
 
-def _require_sigma(table: _Table, cols: Iterable[int], names: Sequence[str]) -> None:
-    """Sigma columns: > 0 or nan (unknown); 0, negative and inf are errors."""
+def _require_sigma(table: _Table, cols: Iterable[int], names: Sequence[str], lo_hi: tuple[float, float]) -> None:
+    """Sigma columns: in ``lo_hi`` (:mod:`seapath.fusion.plausible`) or nan (unknown)."""
+    lo, hi = lo_hi
     for c in cols:
         col = table.values[:, c]
-        bad = ~(np.isnan(col) | ((col > 0) & np.isfinite(col)))
+        bad = ~(np.isnan(col) | ((col >= lo) & (col <= hi)))
         if bad.any():
             row = int(np.argmax(bad))
-            raise table.fail(row, f"column {c + 1} ({names[c]}): expected a sigma > 0 or nan, "
+            raise table.fail(row, f"column {c + 1} ({names[c]}): expected a sigma in [{lo:g}, {hi:g}] or nan, "
                                   f"found {col[row]}")
 
 
@@ -282,6 +286,10 @@ def _require_range(table: _Table, col: int, lo: float, hi: float, names: Sequenc
 def _check_time(table: _Table, max_gap_s: float) -> tuple[str, ...]:
     """Raise if t does not strictly increase; return warnings for forward jumps > max_gap_s."""
     t = table.values[:, 0]
+    far = np.abs(t) > plausible.MAX_ABS_T_S
+    if far.any():
+        row = int(np.argmax(far))
+        raise table.fail(row, f"column 1 (t): expected a time within +-{plausible.MAX_ABS_T_S:g} s, found {float(t[row])!r}")
     dt = np.diff(t)
     back = np.nonzero(~(dt > 0))[0]
     if back.size:
@@ -334,6 +342,13 @@ def read_imu(path: PathLike, *, max_gap_s: float = 0.1) -> ImuColumns:
     v = table.values
     _require_finite(table, range(v.shape[1]), IMU_COLUMNS)
     warnings = _check_time(table, max_gap_s)
+    bad = plausible.imu_problems(v[:, 0], v[:, 1:4], v[:, 4:7])
+    if bad.any():
+        row = int(np.argmax(bad))
+        dt = float(v[row, 0] - v[row - 1, 0]) if row else float(v[1, 0] - v[0, 0])
+        raise table.fail(row, f"increments beyond what an IMU can give over {dt:g} s: dtheta "
+                              f"{v[row, 1:4].tolist()} rad (at most {plausible.MAX_RATE_RAD_S:g} rad/s), "
+                              f"dv {v[row, 4:7].tolist()} m/s (at most {plausible.MAX_ACCEL_M_S2:g} m/s^2)")
     n = len(v)
     temperature = v[:, 7].copy() if v.shape[1] == 11 else np.full(n, math.nan)
     mag = v[:, 8:11] * NT_TO_T if v.shape[1] == 11 else np.full((n, 3), math.nan)
@@ -373,9 +388,11 @@ def read_gnss_positions(path: PathLike, *, max_gap_s: float = 2.0) -> GnssPositi
     """Read a GNSS position file (format in the module docstring)."""
     table = _read_table(path, _GNSS_SPEC)
     _require_finite(table, range(4), GNSS_COLUMNS)
-    _require_range(table, 1, -90.0, 90.0, GNSS_COLUMNS)
+    lat = math.degrees(plausible.MAX_ABS_LAT_RAD)           # the NED frame needs an east: not at the pole
+    _require_range(table, 1, -lat, lat, GNSS_COLUMNS)
     _require_range(table, 2, -180.0, 360.0, GNSS_COLUMNS, hi_open=True)
-    _require_sigma(table, range(4, 7), GNSS_COLUMNS)
+    _require_range(table, 3, *plausible.H_RANGE_M, GNSS_COLUMNS)
+    _require_sigma(table, range(4, 7), GNSS_COLUMNS, plausible.POS_SIGMA_RANGE_M)
     warnings = _check_time(table, max_gap_s)
     v = table.values
     return GnssPositions(table.source, _readonly(v[:, 0].copy()), _readonly(np.radians(v[:, 1])),
@@ -405,9 +422,15 @@ def read_gnss_velocities(path: PathLike, *, max_gap_s: float = 2.0) -> GnssVeloc
     """Read a GNSS velocity file (format in the module docstring)."""
     table = _read_table(path, _VEL_SPEC)
     _require_finite(table, range(4), VEL_COLUMNS)
-    _require_sigma(table, range(4, 7), VEL_COLUMNS)
+    _require_sigma(table, range(4, 7), VEL_COLUMNS, plausible.VEL_SIGMA_RANGE_M_S)
     warnings = _check_time(table, max_gap_s)
     v = table.values
+    speed = np.hypot(np.hypot(v[:, 1], v[:, 2]), v[:, 3])          # no overflow: a 1e300 stays 1e300
+    fast = speed > plausible.MAX_SPEED_M_S
+    if fast.any():
+        row = int(np.argmax(fast))
+        raise table.fail(row, f"columns 2-4 (v_n v_e v_d): expected a speed of at most "
+                              f"{plausible.MAX_SPEED_M_S:g} m/s, found {speed[row]:g}")
     return GnssVelocities(table.source, _readonly(v[:, 0].copy()), _readonly(v[:, 1:4].copy()),
                           _readonly(v[:, 4:7].copy()), warnings)
 

@@ -64,6 +64,8 @@ def load_calibration(path: str | Path) -> ImuCalibration:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ConfigError(f"{p}: no such calibration file") from None
+    except (OSError, UnicodeDecodeError) as e:       # a directory, no permission, not text
+        raise ConfigError(f"{p}: cannot read the calibration file ({getattr(e, 'strerror', None) or e})") from None
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{p}: not valid TOML: {e}") from None
     for section in data:

@@ -144,6 +144,26 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _output_file(path: str, what: str = "--solution") -> None:
+    """Refuse, before any work, an output path that cannot be written as a file."""
+    import os
+    from pathlib import Path
+    p = Path(path)
+    parent = p.parent if str(p.parent) else Path(".")
+    if p.is_dir():
+        raise SeapathError(f"{what} {path}: is a directory; expected the name of a file to write")
+    if not parent.is_dir():
+        raise SeapathError(f"{what} {path}: the directory {parent} does not exist")
+    existed = p.exists()
+    try:
+        with open(p, "ab"):             # what the writer will do (permissions, a read-only file system)
+            pass
+    except OSError as e:
+        raise SeapathError(f"{what} {path}: cannot be written ({e.strerror})") from None
+    if not existed:
+        os.unlink(p)
+
+
 def _cmd_replay_recording(args: argparse.Namespace) -> int:
     from . import config
     from .recording import replay_recording
@@ -164,6 +184,7 @@ def _cmd_replay_recording(args: argparse.Namespace) -> int:
 def _cmd_replay(args: argparse.Namespace) -> int:
     from . import config
     from .replay import ReplayInputs, run_replay
+    _output_file(args.solution)
     if args.recording:
         return _cmd_replay_recording(args)
     if not args.imu:

@@ -33,6 +33,7 @@ from .fusion.lever import MotionBlock, MotionPoints, snapshot_values
 from .fusion.mru import NOMINAL, Mru
 from .fusion.rotation import quat_to_dcm_point
 from .fusion.navigator import QUALITY_DR, QUALITY_NONE, PositionTracker
+from .fusion.plausible import MAX_ABS_T_S, imu_problems, record_problem
 from .fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading, SpeedLog, UtcTime
 
 log = logging.getLogger(__name__)
@@ -54,6 +55,11 @@ class ImuArrays:
     def slice(self, i0: int, i1: int) -> "ImuArrays":
         cut = (lambda a: None if a is None else a[i0:i1])
         return ImuArrays(self.t[i0:i1], self.dtheta[i0:i1], self.dv[i0:i1], cut(self.temperature), cut(self.mag))
+
+    def take(self, keep: Array) -> "ImuArrays":
+        """The samples where ``keep`` (a boolean mask) is true."""
+        cut = (lambda a: None if a is None else a[keep])
+        return ImuArrays(self.t[keep], self.dtheta[keep], self.dv[keep], cut(self.temperature), cut(self.mag))
 
 
 @dataclass
@@ -236,6 +242,8 @@ class Processor:
         self.utc_offset = math.nan
         self.snapshot = Snapshot()
         self.counters = {"events": 0, "events_unused": 0, "events_late": 0, "utc_jumps": 0}
+        self._t_imu_last = math.nan          # the last plausible IMU sample's time
+        self._last_good_increments: tuple[Array, Array] | None = None
         self._handlers = {GnssFix: self._on_fix, GnssVelocity: self._on_velocity,
                           CourseOverGround: self._on_course, Heading: self._on_heading,
                           SpeedLog: self._on_speedlog, UtcTime: self._on_utc}
@@ -255,7 +263,12 @@ class Processor:
 
     # ---------------------------------------------------------------- public
     def push(self, imu: ImuArrays, events: Iterable[Any] = ()) -> SolutionBlock:
-        """Process a block of IMU samples and the aiding records (anything with a ``t``)."""
+        """Process a block of IMU samples and the aiding records (anything with a ``t``).
+
+        Samples and records that no sensor can give (:mod:`seapath.fusion.plausible`) are
+        counted per reason and dropped: a dropped sample is a missing one to the core.
+        """
+        imu = self._plausible(imu)
         self.add_events(events)
         blocks: list[SolutionBlock] = []
         i0, n = 0, imu.t.size
@@ -275,11 +288,53 @@ class Processor:
         self.finish()
         return SolutionBlock.concat(blocks)
 
+    def _plausible(self, imu: ImuArrays) -> ImuArrays:
+        """A sample with an impossible time is dropped; one with impossible increments keeps its
+        time and takes the last good sample's increments (a hold: the rotation of its interval
+        is not lost, as it would be if the sample were dropped)."""
+        bad = imu_problems(imu.t, imu.dtheta, imu.dv, self._t_imu_last)
+        if bad.any():
+            self._reject("imu_implausible", int(bad.sum()), f"IMU sample at t={float(imu.t[bad][0])!r}: time or "
+                         f"increments beyond what an IMU can give (dtheta {imu.dtheta[bad][0]}, dv {imu.dv[bad][0]})")
+            t_bad = ~(np.isfinite(imu.t) & (np.abs(imu.t) <= MAX_ABS_T_S))
+            imu = imu.take(~t_bad)
+            bad = bad[~t_bad]
+            dth, dv = imu.dtheta.copy(), imu.dv.copy()
+            last = self._last_good_increments
+            for i in range(imu.t.size):
+                if not bad[i]:
+                    last = (dth[i], dv[i])
+                elif last is not None:
+                    dth[i], dv[i] = last
+            imu = ImuArrays(imu.t, dth, dv, imu.temperature, imu.mag)
+            if self._last_good_increments is None:        # before the first good sample nothing to hold: dropped
+                imu = imu.take(np.cumsum(~bad) > 0)
+        if imu.t.size:
+            self._t_imu_last = float(imu.t[-1])
+            self._last_good_increments = (imu.dtheta[-1].copy(), imu.dv[-1].copy())
+        return imu
+
+    def _reject(self, key: str, n: int, what: str) -> None:
+        """Count a rejection; log the first ones of each kind and then every 1000th."""
+        before = self.counters.get(key, 0)
+        self.counters[key] = before + n
+        if before < 5 or before // 1000 != (before + n) // 1000:
+            log.warning("%s rejected (%s: %d so far)", what, key, before + n)
+
+    _KINDS = {GnssFix: "fix", GnssVelocity: "velocity", CourseOverGround: "course", Heading: "heading",
+              SpeedLog: "speedlog", UtcTime: "utc"}
+
     def add_events(self, events: Iterable[Any]) -> None:
         """Records (anything with a ``t``) that came without IMU samples, e.g. decoded after
         the telegrams: applied after the first sample at or after their time (module doc),
-        those already passed by the next :meth:`settle`."""
+        those already passed by the next :meth:`settle`. Implausible records are counted
+        (``implausible_<kind>_<reason>``) and dropped."""
         for ev in events:
+            why = record_problem(ev)
+            if why is not None:
+                kind = self._KINDS.get(type(ev), type(ev).__name__)
+                self._reject(f"implausible_{kind}_{why}", 1, f"{kind} record at t={ev.t!r} ({why}: {ev})")
+                continue
             self._pending.append((float(ev.t), self._seq, ev))
             self._seq += 1
         self._pending.sort(key=lambda x: (x[0], x[1]))
@@ -434,9 +489,15 @@ class Processor:
         n = imu.t.size
         if n < 2 or imu.t[-1] - imu.t[0] <= self.MAX_BLOCK_S:
             return self._run_segment(imu)
-        edges = np.searchsorted(imu.t, np.arange(imu.t[0] + self.MAX_BLOCK_S, imu.t[-1], self.MAX_BLOCK_S),
-                                side="right")
-        cuts = [0, *sorted(set(int(e) for e in edges if 0 < e < n)), n]
+        # at t[0] + k MAX_BLOCK_S (as np.arange makes them), grid points in a time gap skipped:
+        # a jump of 1e9 s in the block costs one cut, not 4e9
+        start, step, t = float(imu.t[0]) + self.MAX_BLOCK_S, self.MAX_BLOCK_S, imu.t
+        edges, i = [], 0
+        while (g := start + i * step) < t[-1]:
+            e = int(np.searchsorted(t, g, side="right"))
+            edges.append(e)
+            i = max(i + 1, int((float(t[e]) - start) // step)) if e < n else i + 1
+        cuts = [0, *sorted(set(e for e in edges if 0 < e < n)), n]
         blocks = [self._run_segment(imu.slice(a, b)) for a, b in zip(cuts[:-1], cuts[1:])]
         self.finish()
         return SolutionBlock.concat(blocks)

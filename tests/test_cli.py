@@ -125,6 +125,14 @@ def test_check_config_refuses_what_run_refuses(tmp_path, toml, words):
     assert seapath("check-config", bad).returncode == 0          # not used: not checked
 
 
+def test_a_calibration_file_that_is_a_directory_is_a_config_error(tmp_path):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f'[imu]\ncalibration_file = "{tmp_path}"\n')
+    r = seapath("check-config", cfg)
+    assert r.returncode == 2 and "cannot read the calibration file (Is a directory)" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
+
+
 def test_run_writes_valid_telegrams_at_20_hz(tmp_path):
     cfg = tmp_path / "fast.toml"
     cfg.write_text(f'[source]\nrealtime = false\n[log]\ndirectory = "{tmp_path / "logs"}"\n')

@@ -91,23 +91,21 @@ def test_a_worker_that_dies_is_an_error(transit: ReplayInputs, tmp_path: Path,
         run_replay(transit, tmp_path / "s.csv", lever_arm_antenna=LEVER, progress=False, pipeline=True)
 
 
-def test_the_command_fails_clearly_when_the_worker_cannot_write(tmp_path: Path) -> None:
-    """``seapath replay`` on a long enough input uses the worker; its error is the command's error."""
+def test_the_worker_s_error_is_the_replay_s_error(tmp_path: Path) -> None:
+    """A long enough input uses the worker; when it cannot write, run_replay raises its error."""
     info = dataset.write_dataset(tmp_path, "transit", PIPELINE_MIN_SAMPLES / 200.0 + 5.0, seed=2)
     (tmp_path / "taken").mkdir()
-    r = subprocess.run([sys.executable, "-m", "seapath", "replay", "--imu", str(info.files["imu.txt"]),
-                        "--nmea", str(info.files["nmea.txt"]), "--no-progress", "--solution",
-                        str(tmp_path / "taken")], capture_output=True, text=True, timeout=300)
-    assert r.returncode == 2, r.stderr
-    assert "solution worker" in r.stderr and "IsADirectoryError" in r.stderr
+    with pytest.raises(PipelineError, match="IsADirectoryError"):
+        run_replay(ReplayInputs(str(info.files["imu.txt"]), nmea=str(info.files["nmea.txt"])), tmp_path / "taken",
+                   progress=False, pipeline=True)
 
 
-def test_one_process_flag_keeps_the_chain_in_the_command(tmp_path: Path) -> None:
-    """``--one-process``: the same failure is the main process's own, no worker involved."""
-    info = dataset.write_dataset(tmp_path, "transit", PIPELINE_MIN_SAMPLES / 200.0 + 5.0, seed=2)
+@pytest.mark.parametrize("flags", [[], ["--one-process"]])
+def test_the_command_refuses_a_solution_path_it_cannot_write_before_any_work(tmp_path: Path, flags) -> None:
+    info = dataset.write_dataset(tmp_path, "transit", 10.0, seed=2)
     (tmp_path / "taken").mkdir()
     r = subprocess.run([sys.executable, "-m", "seapath", "replay", "--imu", str(info.files["imu.txt"]),
-                        "--nmea", str(info.files["nmea.txt"]), "--no-progress", "--one-process", "--solution",
+                        "--nmea", str(info.files["nmea.txt"]), "--no-progress", *flags, "--solution",
                         str(tmp_path / "taken")], capture_output=True, text=True, timeout=300)
-    assert r.returncode != 0 and "solution worker" not in r.stderr, r.stderr
-    assert "taken" in r.stderr
+    assert r.returncode == 2 and f"--solution {tmp_path / 'taken'}: is a directory" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr and "replayed" not in r.stderr

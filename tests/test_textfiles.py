@@ -89,7 +89,7 @@ def test_imu_fast_reader_gives_the_careful_readers_bits(tmp_path: Path, monkeypa
     """numpy's C reader takes the plain files; what it could read otherwise goes the careful way."""
     from seapath.io import textfiles
     rng = np.random.default_rng(3)
-    rows = [f"{1 + 0.005 * i:.6f} " + " ".join(f"{x:.9e}" for x in rng.normal(size=10)) for i in range(300)]
+    rows = [f"{1 + 0.005 * i:.6f} " + " ".join(f"{x:.9e}" for x in rng.normal(size=10) * 0.01) for i in range(300)]
     text = "# scenario=x columns: t dtheta_x ...\r\n" + "\r\n".join(rows[:150]) + "\n  # mid\n\n" + "\n".join(rows[150:])
     path = write(tmp_path, text)
     assert textfiles._fast_values(path.read_bytes(), textfiles._IMU_SPEC) is not None
@@ -135,6 +135,16 @@ def test_imu_non_finite(tmp_path: Path, bad: str) -> None:
     path = write(tmp_path, IMU7 + f"243261.749 1 2 3 4 {bad} 6\n")
     err = error_of(read_imu, path)
     assert err.line == 2 and "column 6 (dv_y): expected a finite number" in str(err)
+
+
+@pytest.mark.parametrize("row", ["243261.749 1e300 0 0 0 0 -0.05", "243261.749 0 0 0 0 0 -10.0",
+                                 "1e300 0 0 0 0 0 -0.05"])
+def test_imu_beyond_any_sensor(tmp_path: Path, row: str) -> None:
+    """A finite but impossible increment (gtsam found the system indeterminate) or time
+    (the processor tried to cut 1e300 s into 0.25 s pieces) stops the replay at its line."""
+    err = error_of(read_imu, write(tmp_path, IMU7 + row + "\n"))
+    assert err.line == 2 and ("beyond what an IMU can give over 0.01 s" in str(err)
+                              or "expected a time within +-1e+10 s" in str(err)), str(err)
 
 
 @pytest.mark.parametrize("t2", ["243261.700", "243261.739"])
@@ -185,9 +195,17 @@ def test_cr_only_line_ends_and_a_byte_order_mark(tmp_path: Path) -> None:
 def test_gnss_position_checks(tmp_path: Path) -> None:
     good = "10.0 40.0 -105.0 1600.0 0.01 0.01 0.02\n"
     err = error_of(read_gnss_positions, write(tmp_path, good + "10.25 91.0 -105.0 1600 0.01 0.01 0.02\n"))
-    assert err.line == 2 and "column 2 (lat_deg): expected a value in [-90, 90], found 91.0" in str(err)
+    assert err.line == 2 and "column 2 (lat_deg): expected a value in [-89.9, 89.9], found 91.0" in str(err)
     err = error_of(read_gnss_positions, write(tmp_path, good + "10.25 40 -105 1600 -0.01 0.01 0.02\n"))
-    assert "column 5 (sigma_n_m): expected a sigma > 0 or nan" in str(err)
+    assert "column 5 (sigma_n_m): expected a sigma in [0.0001, 10000] or nan" in str(err)
+    # finite but absurd: no ship, no sensor (seapath.fusion.plausible); these broke the maths downstream
+    for row, words in (("10.25 90.0 -105 1600 0.01 0.01 0.02", "column 2 (lat_deg): expected a value in [-89.9"),
+                       ("10.25 40 -105 1e300 0.01 0.01 0.02", "column 4 (h_m): expected a value in [-10000, 100000]"),
+                       ("10.25 40 -105 1600 1e-300 0.01 0.02", "column 5 (sigma_n_m): expected a sigma in"),
+                       ("10.25 40 -105 1600 0.01 1e300 0.02", "column 6 (sigma_e_m): expected a sigma in"),
+                       ("1e300 40 -105 1600 0.01 0.01 0.02", "column 1 (t): expected a time within +-1e+10 s")):
+        err = error_of(read_gnss_positions, write(tmp_path, good + row + "\n"))
+        assert err.line == 2 and words in str(err), str(err)
     err = error_of(read_gnss_positions, write(tmp_path, good + "10.25 40 -105 nan 0.01 0.01 0.02\n"))
     assert "column 4 (h_m): expected a finite number" in str(err)
     err = error_of(read_gnss_positions, write(tmp_path, good + "10.25 40 -105 1600 0.01 0.01\n"))
@@ -205,6 +223,10 @@ def test_gnss_velocity_checks(tmp_path: Path) -> None:
     assert "column 6 (sigma_ve)" in str(err)
     vel = read_gnss_velocities(write(tmp_path, good + "\n# gap\n20.0 1 2 3 0.02 0.02 0.05\n"))
     assert vel.velocities()[1].t == 20.0 and "f.txt:4: time jumps forward 10.000 s" in vel.warnings[0]
+    for row, words in (("11.0 1e300 2 3 0.02 0.02 0.05", "expected a speed of at most 100 m/s, found 1e+300"),
+                       ("11.0 1 2 3 1e-300 0.02 0.05", "column 5 (sigma_vn): expected a sigma in [0.0001, 100]")):
+        err = error_of(read_gnss_velocities, write(tmp_path, good + row + "\n"))
+        assert err.line == 2 and words in str(err), str(err)
 
 
 # ---------------------------------------------------------------- NMEA logs
