@@ -419,6 +419,7 @@ class _Loop:
         self.t0: float | None = None
         self.last_status = self.last_health = self.last_flush = -math.inf
         self._wall_last_imu = math.nan     # host time of the last IMU sample (stale outputs run on from it)
+        self._wall_start = time.monotonic()  # before any IMU sample, the invalid forms run on from here
         self._write_failed = False
         self.delayed_writer: DelayedWriter | None = None   # the smoother's lagged estimates, beside the solution
         self._blocks: list[SolutionBlock] = []     # solved since the last batch (CSV and zenoh, every BATCH_S)
@@ -481,10 +482,16 @@ class _Loop:
 
     def _publish(self, s: Snapshot, block: SourceBlock, have_imu: bool) -> None:
         bias = tuple(getattr(self.proc.mru, "bias_b", (math.nan,) * 3))
-        if self.d.apply_health(s) == health_mod.INVALID and math.isfinite(self._wall_last_imu):
+        health = self.d.apply_health(s)
+        if health == health_mod.INVALID and math.isfinite(self._wall_last_imu):
             # no IMU: the outputs say so at their rates, on the wall clock from the last sample
             stale = dataclasses.replace(s, t=s.t + (time.monotonic() - self._wall_last_imu))
             self.publisher.publish(stale, bias)
+            return
+        if health in (health_mod.INVALID, health_mod.ABSENT) and self.source.live and not math.isfinite(s.t):
+            # no IMU sample ever: the invalid forms all the same, on the wall clock from the start
+            # (the bridge must see "invalid", not silence, as on an IMU loss)
+            self.publisher.publish(dataclasses.replace(s, t=time.monotonic() - self._wall_start), bias)
             return
         if self.publisher.publish(s, bias) and self.source.live:
             self.d.latency.wrote(self.d.clock(), block.t_rx_imu if have_imu else math.nan)

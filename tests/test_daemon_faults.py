@@ -226,3 +226,30 @@ def test_gnss_stops_or_jumps(tmp_path: Path, fault: str) -> None:
         rejected = rig.daemon.health["smoother"]["fixes_rejected"]
         print("jump: smoother", rig.daemon.health["smoother"])
         assert rejected >= 6                     # 1.6 s of 5 Hz fixes 200 m off: rejected, counted
+
+
+def test_every_sensor_absent_sends_the_invalid_forms(tmp_path: Path) -> None:
+    """Nothing ever arrives (IMU port open but silent, no GNSS): the bridge gets the invalid
+    forms at their rates, as on an IMU loss, not silence (issue 22 item 9)."""
+    from seapath.io.transports import serial_pair
+    master, slave, pty = serial_pair()
+    sink = Sink()
+    imu = {"name": "imu", "kind": "serial", "role": "imu", "path": pty, "baud": 115200}
+    stop = threading.Event()
+    d = Daemon(daemon_config(tmp_path, imu, free_udp_port(), sink.port), duration_s=None,
+               stdout=io.StringIO(), stderr=io.StringIO(), stop=stop)
+    th = threading.Thread(target=d.run, name="daemon")
+    th.start()
+    try:
+        wait_for(lambda: len(sink.psxn20()) >= 25 and len(sink.gga()) >= 3, 20.0)
+    finally:
+        stop.set()
+        th.join(timeout=20)
+        sink.close()
+        os.close(master)
+        os.close(slave)
+    assert not th.is_alive()
+    assert {f for _, f in sink.psxn20()} == {(2, 2, 2, 2)}                    # all invalid
+    assert {g.gps_qual for _, g in sink.gga()} == {0} and all(not g.lat for _, g in sink.gga())
+    assert all(ln.startswith("$PSXN,23,,,,") for _, ln in sink.lines if ln.startswith("$PSXN,23"))
+    assert d.states is not None and d.states.imu.state == "ABSENT"
