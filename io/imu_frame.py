@@ -152,6 +152,19 @@ def _unknown(v: int, lsb: float) -> float:
     return math.nan if v == UNKNOWN_I16 else v * lsb
 
 
+def datagram_is_frames(data: bytes) -> bool:
+    """Whether a datagram is whole frames end to end (sync pair, length byte, payload, CRC; one or
+    more): the reader's cheap test (a microsecond) before a datagram is queued. Random bytes, or
+    sync pairs scattered through junk (which cost the streaming decoder a CRC each, 0.3 ms a
+    datagram), fail it; the CRC is still the decoder's to check."""
+    i, n = 0, len(data)
+    while i + 3 <= n:
+        if data[i] != 0xA5 or data[i + 1] != 0x5A or not PAYLOAD_V1 <= data[i + 2] <= MAX_PAYLOAD:
+            return False
+        i += data[i + 2] + 5
+    return i == n and n > 0
+
+
 class ImuFrameDecoder:
     """Streaming decoder: ``feed(bytes, t_rx)`` -> frames and counted rejections; never raises.
 
@@ -214,10 +227,10 @@ class ImuFrameDecoder:
             return None
         raw = bytes(buf[:n])
         crc = int.from_bytes(raw[-2:], "little")
-        if crc16(raw[2:-2]) != crc:
+        computed = crc16(raw[2:-2])
+        if computed != crc:
             del buf[:1]
-            return self._reject(Reason.BAD_CHECKSUM, f"CRC {crc:04X} does not match computed "
-                                                     f"{crc16(raw[2:-2]):04X}", raw, t_rx)
+            return self._reject(Reason.BAD_CHECKSUM, f"CRC {crc:04X} does not match computed {computed:04X}", raw, t_rx)
         del buf[:n]
         self.counts[ACCEPTED] += 1
         return FrameResult(self._parse(raw), raw, t_rx)

@@ -44,6 +44,15 @@ _HEX1 = re.compile(r"[0-9A-Fa-f]")
 _TAG_KEY = re.compile(r"[A-Za-z0-9]+")
 
 
+def datagram_is_sentences(data: bytes) -> bool:
+    """Whether a datagram can hold NMEA sentences: after leading line ends it opens with ``$``,
+    ``!``, a TAG block's ``\\`` or the IEC 61162-450 header ``UdPbC``. The reader's cheap test
+    (a fraction of a microsecond) before a datagram is queued: binary junk never reaches the
+    decoder, which checks everything else and counts it."""
+    head = data.lstrip(b"\r\n\0 ")[:5]
+    return head[:1] in (b"$", b"!", b"\\") or head == b"UdPbC"
+
+
 class Reject(Exception):
     """Internal control flow: the line is rejected for ``reason`` (never escapes the decoder)."""
 

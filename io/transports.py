@@ -87,8 +87,9 @@ class InputReader:
         if self._thread.is_alive():
             self._thread.join(timeout=2.0)
 
-    def drain(self, max_chunks: int = 100_000) -> list[Chunk]:
-        """Every chunk queued so far (never blocks).
+    def drain(self, max_chunks: int = 100_000, max_bytes: int = 1 << 62) -> list[Chunk]:
+        """The chunks queued so far (never blocks), up to ``max_bytes`` (at least one chunk):
+        the rest waits for the next call, so a flooded input cannot make one step's work unbounded.
 
         All at once under the queue's lock, as ``get_nowait`` would take them one by one (on
         the 200 Hz path: one lock and no ``queue.Empty`` per input and step); a reader
@@ -100,8 +101,11 @@ class InputReader:
             n = min(len(items), max_chunks)
             if not n:
                 return []
-            out = [items.popleft() for _ in range(n)]
-            q.not_full.notify(n)
+            out, size = [], 0
+            while items and len(out) < n and (not out or size + len(items[0].data) <= max_bytes):
+                size += len(items[0].data)
+                out.append(items.popleft())
+            q.not_full.notify(len(out))
         return out
 
     def health(self) -> dict[str, Any]:
@@ -216,9 +220,10 @@ class UdpReader(InputReader):
     """UDP datagrams on ``bind``:``port``; with ``group`` a multicast group joined on ``interface``."""
 
     def __init__(self, name: str, bind: str, port: int, group: str = "", interface: str = "127.0.0.1",
-                 **kw: Any) -> None:
+                 accept: Callable[[bytes], bool] | None = None, **kw: Any) -> None:
         super().__init__(name, **kw)
         self.bind, self.port, self.group, self.interface = bind, port, group, interface
+        self.accept = accept         # a cheap test of a whole datagram; those failing it are counted, not queued
         self.sock: socket.socket | None = None
         self.bound = threading.Event()
 
@@ -238,6 +243,12 @@ class UdpReader(InputReader):
             try:
                 data = sock.recv(65535)
             except socket.timeout:
+                continue
+            if self.accept is not None and not self.accept(data):
+                # junk on the port (noise, a hostile sender) dies here: it would cost the 200 Hz
+                # loop its decoding (a flood of it starved the outputs); counted, not recorded
+                self.counters["rejected_datagrams"] += 1
+                self.counters["rejected_bytes"] += len(data)
                 continue
             self.put(data)
 

@@ -180,7 +180,7 @@ def check_runtime(cfg: config_mod.Config) -> None:
         except ValueError as e:
             raise config_mod.ConfigError(f"[[input]] role: {e}") from None
         for sec, spec in zip(cfg.input, specs):
-            make_reader(sec, spec.name)
+            make_reader(sec, spec.name, frames=spec.frames)
     build_health(cfg, time.monotonic)
     if cfg.zenoh.enabled:
         check_zenoh(cfg)

@@ -29,7 +29,8 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
 from .config import Config, ConfigError, InputSection, SourceSection
-from .io.imu_frame import ImuFrameEncoder
+from .io.imu_frame import ImuFrameEncoder, datagram_is_frames
+from .io.nmea_frame import datagram_is_sentences
 from .io.inputs import InputPipeline
 from .io.transports import (DATA, FileReader, InputReader, SerialReader, TcpClientReader, TcpServerReader,
                             UdpReader)
@@ -96,8 +97,10 @@ class SimulatorSource:
         pass
 
 
-def make_reader(section: InputSection, name: str, clock: Callable[[], float] = time.monotonic) -> InputReader:
-    """The reader thread of one ``[[input]]`` section (not started)."""
+def make_reader(section: InputSection, name: str, clock: Callable[[], float] = time.monotonic,
+                frames: bool = False) -> InputReader:
+    """The reader thread of one ``[[input]]`` section (not started); ``frames``: it speaks the
+    raw IMU frame protocol (else NMEA), which sets the UDP reader's test of a datagram."""
     kw: dict[str, Any] = dict(queue_chunks=section.queue_chunks, reconnect_s=section.reconnect_interval_s,
                               clock=clock)
     where = f"[[input]] {name}"
@@ -112,7 +115,8 @@ def make_reader(section: InputSection, name: str, clock: Callable[[], float] = t
         raise ConfigError(f"{where}: pps_line needs kind serial, found kind {section.kind}")
     if section.kind == "udp":
         return UdpReader(name, section.address, section.port, section.multicast_group,
-                         section.multicast_interface, **kw)
+                         section.multicast_interface, accept=datagram_is_frames if frames else datagram_is_sentences,
+                         **kw)
     if section.kind == "tcp_client":
         if not section.port:
             raise ConfigError(f"{where}: kind tcp_client needs port")
@@ -122,6 +126,13 @@ def make_reader(section: InputSection, name: str, clock: Callable[[], float] = t
     if not section.path:
         raise ConfigError(f"{where}: kind file needs path")
     return FileReader(name, section.path, section.follow, rate_bytes_per_s=section.rate_bytes_per_s, **kw)
+
+
+# At most this much of one input is decoded in one loop step (at least one chunk): a flood on
+# one input (a stream of sync pairs costs the frame decoder 0.2 us a byte) cannot stop the
+# 200 Hz loop; the rest waits in the reader's bounded queue (which counts what it must drop).
+# 4 KiB a step is 800 kB/s an input at 200 steps/s, twenty times a 2 kHz IMU.
+STEP_BYTES = 4096
 
 
 class LiveSource:
@@ -140,7 +151,7 @@ class LiveSource:
         except ValueError as e:
             raise ConfigError(f"[[input]] role: {e}") from None
         self.clock = clock
-        self.readers = [make_reader(sec, spec.name, clock) for sec, spec in zip(cfg.input, specs)]
+        self.readers = [make_reader(sec, spec.name, clock, spec.frames) for sec, spec in zip(cfg.input, specs)]
         record = cfg.recording.enabled if record is None else record
         header = {"format": 1, "inputs": [s.__dict__ for s in specs], "config": config_record(cfg)}
         self.recorder = RecordingWriter(cfg.log.directory, header, cfg.recording) if record else None
@@ -170,7 +181,7 @@ class LiveSource:
         """Everything received since the last call (never blocks)."""
         now = self.clock()
         self.imu_ready.clear()             # set again by IMU data that come after this drain
-        chunks = [(i, c) for i, r in enumerate(self.readers) for c in r.drain()]
+        chunks = [(i, c) for i, r in enumerate(self.readers) for c in r.drain(max_bytes=STEP_BYTES)]
         self._record()                     # the last step's, if records_after_telegrams() was not called
         if self.recorder is not None:
             self._unrecorded = (now, chunks)   # recorded after the telegrams, in order (records_after_telegrams)

@@ -253,3 +253,48 @@ def test_every_sensor_absent_sends_the_invalid_forms(tmp_path: Path) -> None:
     assert {g.gps_qual for _, g in sink.gga()} == {0} and all(not g.lat for _, g in sink.gga())
     assert all(ln.startswith("$PSXN,23,,,,") for _, ln in sink.lines if ln.startswith("$PSXN,23"))
     assert d.states is not None and d.states.imu.state == "ABSENT"
+
+
+FLOOD = r"""
+import random, socket, sys, time
+port, rate, seconds = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
+rnd, s = random.Random(7), socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+t0, n = time.monotonic(), 0
+while time.monotonic() - t0 < seconds:
+    while n < (time.monotonic() - t0) * rate:
+        s.sendto((b"\xa5\x5a" + rnd.randbytes(60)) * 20, ("127.0.0.1", port))   # sync pairs in junk
+        n += 1
+    time.sleep(0.002)
+print(n)
+"""
+
+
+def test_junk_flood_on_the_imu_port_neither_starves_the_outputs_nor_loses_good_frames(tmp_path: Path) -> None:
+    """5,000 junk datagrams a second on the IMU's UDP port, each with twenty sync pairs (0.3 ms of
+    frame decoding each): the outputs dropped to 4.7 Hz with gaps of 1.7 s and frames were lost.
+    Now the reader drops what cannot be frames; every good frame is navigated on (issue 22 item 2)."""
+    import subprocess
+    import sys
+    imu_port, gnss_port, sink = free_udp_port(), free_udp_port(), Sink()
+    imu = {"name": "imu", "kind": "udp", "role": "imu", "address": "127.0.0.1", "port": imu_port}
+    cfg = daemon_config(tmp_path, imu, gnss_port, sink.port)
+    emitter = SimulatorEmitter(udp_sender(imu_port), udp_sender(gnss_port), speedup=1.0)
+    rig = Rig(cfg, emitter, sink, 12.0).start()
+    try:
+        wait_for(lambda: emitter.frames > 400, 10.0)
+        t0, f0 = time.monotonic(), emitter.frames
+        flood = subprocess.run([sys.executable, "-c", FLOOD, str(imu_port), "5000", "4.0"],
+                               capture_output=True, text=True, timeout=60)
+        t1, f1 = time.monotonic(), emitter.frames
+        time.sleep(0.5)
+    finally:
+        rig.stop()
+    sent = int(flood.stdout)
+    assert sent > 10_000, flood.stderr
+    reader = rig.daemon.health["inputs"]["imu"]
+    # the kernel may drop some of the flood (a full socket buffer): not ours to count
+    assert reader["rejected_datagrams"] >= 0.9 * sent and reader.get("dropped_chunks", 0) == 0, reader
+    assert reader["frames"]["accepted"] >= emitter.frames - 5, (reader, emitter.frames)   # good frames kept
+    during = [t for t, _ in sink.psxn20() if t0 + 0.2 < t < t1]
+    # a rate, not a race: starved it was 10 % of the configured 50 Hz
+    assert len(during) >= 0.5 * 50.0 * (t1 - t0 - 0.2), (len(during), t1 - t0)

@@ -97,3 +97,35 @@ def test_full_queue_drops_new_chunks_and_counts_them() -> None:
     for _ in range(20):
         r.put(b"x")
     assert r.queue.qsize() == 16 and r.counters["dropped_chunks"] == 4 and r.counters["dropped_bytes"] == 4
+
+
+def test_a_udp_reader_drops_datagrams_its_protocol_cannot_have_and_counts_them() -> None:
+    """Junk on a port dies in the reader thread (a flood of it starved the 200 Hz loop)."""
+    from seapath.io.imu_frame import SYNC, ImuFrameEncoder, datagram_is_frames
+    from seapath.io.nmea_frame import datagram_is_sentences
+    frame = ImuFrameEncoder().encode(1.0, (0.0, 0.0, 0.0), (0.0, 0.0, -0.049))
+    assert datagram_is_frames(frame) and datagram_is_frames(frame * 3)
+    assert not datagram_is_frames(frame[:-1]) and not datagram_is_frames(frame + b"x")
+    assert not datagram_is_frames((SYNC + bytes(60)) * 20) and not datagram_is_frames(b"")
+    assert datagram_is_sentences(LINE) and datagram_is_sentences(b"UdPbC\0\\s:GP0001*5B\\" + LINE)
+    assert not datagram_is_sentences(frame) and not datagram_is_sentences(b"\x00\xff junk")
+    r = UdpReader("u", "127.0.0.1", 0, accept=datagram_is_sentences)
+    r.start()
+    assert r.bound.wait(2.0)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+        for data in (LINE, frame, b"\x17" * 100, LINE):
+            tx.sendto(data, ("127.0.0.1", r.port))
+    got = collect(r, 2 * len(LINE))
+    r.stop()
+    assert got == LINE * 2
+    assert r.counters["rejected_datagrams"] == 2 and r.counters["rejected_bytes"] == len(frame) + 100
+
+
+def test_drain_takes_a_byte_budget_and_leaves_the_rest_queued() -> None:
+    r = UdpReader("q", "127.0.0.1", 0)
+    for k in range(10):
+        r.put(bytes([k]) * 1000)
+    first = r.drain(max_bytes=4096)
+    assert [c.data[0] for c in first] == [0, 1, 2, 3]
+    assert [c.data[0] for c in r.drain(max_bytes=10)] == [4]             # at least one chunk
+    assert [c.data[0] for c in r.drain()] == [5, 6, 7, 8, 9]
