@@ -336,13 +336,17 @@ class ImuColumns:
                             float(self.temperature[i]), self.mag[i])
 
 
-def read_imu(path: PathLike, *, max_gap_s: float = 0.1) -> ImuColumns:
-    """Read an IMU increment file (format in the module docstring)."""
+def read_imu(path: PathLike, *, max_gap_s: float = 0.1, motion_limits: bool = True) -> ImuColumns:
+    """Read an IMU increment file (format in the module docstring).
+
+    ``motion_limits=False`` (a factory calibration session, whose samples between segments
+    carry the repositioning of the unit and are not used) skips the rate and force limits.
+    """
     table = _read_table(path, _IMU_SPEC)
     v = table.values
     _require_finite(table, range(v.shape[1]), IMU_COLUMNS)
     warnings = _check_time(table, max_gap_s)
-    bad = plausible.imu_problems(v[:, 0], v[:, 1:4], v[:, 4:7])
+    bad = plausible.imu_problems(v[:, 0], v[:, 1:4], v[:, 4:7]) if motion_limits else np.zeros(len(v), bool)
     if bad.any():
         row = int(np.argmax(bad))
         dt = float(v[row, 0] - v[row - 1, 0]) if row else float(v[1, 0] - v[0, 0])

@@ -279,7 +279,7 @@ def read_session(path: str | Path) -> Session:
     if not d.is_dir():
         raise SeapathError(f"{d}: expected a calibration session directory (session.toml, imu.txt, schedule.txt)")
     info = read_session_info(d / "session.toml")
-    imu = read_imu(d / "imu.txt", max_gap_s=1e9)
+    imu = read_imu(d / "imu.txt", max_gap_s=1e9, motion_limits=False)    # repositioning between segments
     if not np.all(np.isfinite(imu.temperature)):
         raise InputFormatError("expected the 11-column IMU format with temperature_C (section 5 needs "
                                "the sensor temperature), found 7 columns", str(d / "imu.txt"))
