@@ -21,6 +21,8 @@ fault lasted, what was lost, and whether it passed.
 * ``kill_9``: the daemon killed with SIGKILL: nothing it started still runs 10 s later.
 * ``check_config_*``: what ``run`` refuses, ``check-config`` refuses too (exit 2 both).
 * ``all_absent``: a daemon whose inputs never send: the invalid forms at >= 99 % of 50 Hz.
+* ``replay_identical``: 20 s live with the default settings, then ``replay --recording``:
+  the same solution file byte for byte.
 
     python -m benchmarks.faults [--only flood_imu_sync,kill_9]
 
@@ -250,6 +252,28 @@ def kill_9(tmp: Path) -> dict:
             "recover_s": round(gone, 2) if not left else None, "passed": not left}
 
 
+def replay_identical(tmp: Path) -> dict:
+    """The default settings (the loop never waits for the smoother process): the recording
+    replays to the live solution file byte for byte (3,002 of 8,021 rows matched before)."""
+    d = LiveDaemon(tmp)
+    d.emit()
+    time.sleep(20.0)
+    d.stop()
+    logs = tmp / "logs"
+    live = next(logs.glob("solution-*Z.csv"))
+    rec = next(logs.glob("recording-*"))
+    code, err, wall = seapath("replay", "--recording", rec, "--solution", tmp / "replayed.csv")
+    a = live.read_text().splitlines()
+    b = (tmp / "replayed.csv").read_text().splitlines() if code == 0 else []
+    same = sum(x == y for x, y in zip(a, b))
+    late = [ln for ln in d.err_path.read_text().splitlines() if "late_results" in ln]
+    n_late = late[-1].split("'late_results': ")[1].split(",")[0] if late else "?"
+    return {"fault": "default settings: the smoother's answers land where the machine puts them",
+            "exit": code, "rows_live": len(a) - 1, "rows_identical": same - 1 if same else 0,
+            "late_answers_live": n_late, "wall_s": round(wall, 1),
+            "passed": code == 0 and live.read_bytes() == (tmp / "replayed.csv").read_bytes()}
+
+
 def all_absent(tmp: Path) -> dict:
     d = LiveDaemon(tmp)
     t0 = time.monotonic()
@@ -409,6 +433,7 @@ def main(argv: list[str] | None = None) -> int:
             "flood_gnss_nmea": live("flood_gnss_nmea", lambda d: flood("nmea", "gnss", d)),
             "kill_9": live("kill_9", kill_9),
             "all_absent": live("all_absent", all_absent),
+            "replay_identical": live("replay_identical", replay_identical),
         }
         wanted = set(filter(None, args.only.split(",")))
         if not wanted or wanted - set(cases):

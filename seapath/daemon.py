@@ -248,6 +248,8 @@ class Daemon:
             # the simulator faster than real time: keep the replay-identical schedule
             live = isinstance(source, LiveSource) or cfg.source.realtime
             proc.gnss.wait_s = cfg.smoother.result_wait_ms / 1000.0 if live else 5.0
+            if getattr(source, "recorder", None) is not None:
+                proc.gnss.journal = []          # where each answer is applied goes into the recording
         # live: health on the host clock at each step's drain (recorded: a replay gets the same states);
         # the simulator (perhaps faster than real time): on sensor time
         clock = (lambda: source.t_step) if isinstance(source, LiveSource) else (lambda: proc.snapshot.t)
@@ -477,6 +479,8 @@ class _Loop:
         if sol is not None:
             sol.health = [s.health] * sol.t.size
         self._record(sol, s)
+        if proc.gnss is not None and getattr(self.source, "recorder", None) is not None:
+            self.source.recorder.write_applies(proc.gnss.take_journal())    # after the step's tick
         mark(6)
         return self._pace(s)
 

@@ -65,6 +65,7 @@ class InlineSmoother:
         self._done: dict[int, list[SmootherEstimate]] = {}
         self.dropped = 0
         self.late = 0
+        self.last_seqs: list[int] = []     # the batches the last results() call returned answers of
 
     def send(self, kind: str, *payload: Any) -> None:
         if kind == "batch":
@@ -74,7 +75,16 @@ class InlineSmoother:
             dispatch(self.sm, kind, payload)
 
     def results(self, seq: int, wait_s: float = 0.0) -> list[SmootherEstimate]:
+        self.last_seqs = [seq] if self._done.get(seq) else []
         return self._done.pop(seq, [])
+
+    def take(self, seq: int) -> list[SmootherEstimate]:
+        """The answer to batch ``seq``, and forget older unclaimed ones (a replay applies them in
+        the order the live run did, which is the batches' order)."""
+        out = self._done.pop(seq, [])
+        for old in [k for k in self._done if k < seq]:
+            del self._done[old]
+        return out
 
     def restart(self) -> None:
         """A fresh smoother in place of one that stopped producing estimates."""
@@ -156,6 +166,7 @@ class ProcessSmoother:
         self._stats: dict[str, float] = {}
         self._done: dict[int, list[SmootherEstimate]] = {}
         self._late_seqs: set[int] = set()
+        self.last_seqs: list[int] = []   # the batches the last results() call returned answers of
         self.interrupt: Any = None       # a threading.Event (new sensor data): set, it ends a wait early
         self._start()
 
@@ -220,11 +231,16 @@ class ProcessSmoother:
                 break
             self._drain(min(slice_s, max(0.0, deadline - _time.monotonic())))
         out: list[SmootherEstimate] = []
+        self.last_seqs = []
         for s in sorted(k for k in self._done if k in self._late_seqs):
-            out.extend(self._done.pop(s))
+            got = self._done.pop(s)
+            out.extend(got)
+            self.last_seqs += [s] if got else []
             self._late_seqs.discard(s)
         if seq in self._done:
-            out.extend(self._done.pop(seq))
+            got = self._done.pop(seq)
+            out.extend(got)
+            self.last_seqs += [seq] if got else []
         elif seq >= 0:
             self._late_seqs.add(seq)
             self.late += 1
@@ -299,6 +315,10 @@ _RECORDS = ("fix", "vel", "heading")     # the messages that make an epoch's sta
 class GnssAiding:
     """Feeds the smoother from the processor and applies its estimates (see module doc)."""
 
+    _settles = 0                                          # (set per instance in __init__)
+    journal: list[tuple[int, int, int]] | None = None
+    script: dict[int, list[tuple[int, int]]] | None = None
+
     def __init__(self, link: InlineSmoother | ProcessSmoother, mru: Mru, nav: PositionTracker) -> None:
         self.link = link
         self.mru = mru
@@ -324,6 +344,13 @@ class GnssAiding:
         self.integrity = IntegrityMonitor()             # the smoother's own consistency (fusion.integrity)
         self._t_started = -math.inf                     # the smoother's first input
         self._t_stuck_from = -math.inf                  # the latest stuck restart (its silence counts once)
+        # Where each answer was applied, so that a replay applies it at the same point (the live
+        # smoother's answers come when they come): (settle() call number, batch, the due batch
+        # whose wait returned it, or -1 for the late path). Live: journal is a list, taken by
+        # the recorder; replay: script maps settle() call numbers to their (batch, via).
+        self._settles = 0
+        self.journal: list[tuple[int, int, int]] | None = None
+        self.script: dict[int, list[tuple[int, int]]] | None = None
 
     @staticmethod
     def config(cfg: Any) -> SmootherConfig:
@@ -416,6 +443,10 @@ class GnssAiding:
         """Send the batch that is complete; apply what the smoother made of the batches sent
         (waits at most ``wait_s`` for each), and with ``late`` any answer that missed its wait
         and has come since."""
+        self._settles += 1
+        if self.script is not None:
+            self._settle_as_recorded()
+            return
         if self._t_posted - self._t_checked >= self.CHECK_S:
             self._supervise()
         if self._ready:
@@ -423,10 +454,41 @@ class GnssAiding:
         while self._due:
             seq, t_sent = self._due.pop(0)
             self.apply(self.link.results(seq, self.wait_s), t_sent)
+            self._journal(seq)
         if late and getattr(self.link, "late_pending", False) and self.mru.t_prev is not None:
             # an answer that missed its wait: applied as soon as it is there (the next step,
             # live), not with the next batch a GNSS epoch later
             self.apply(self.link.results(-1, 0.0), self.mru.t_prev)
+            self._journal(-1)
+
+    def _journal(self, via: int) -> None:
+        if self.journal is not None:
+            self.journal.extend((self._settles, s, via) for s in self.link.last_seqs)
+
+    def take_journal(self) -> list[tuple[int, int, int]]:
+        """The journal entries since the last call (for the recording)."""
+        if not self.journal:
+            return []
+        out, self.journal = self.journal, []
+        return out
+
+    def _settle_as_recorded(self) -> None:
+        """settle() of a replay: the answers the live run applied at this call, where it did.
+
+        The smoother runs inline (its answers exist at once) and the live run's journal says
+        which batch's answer was applied by which wait; the watchdog is the live run's, so it
+        is not run again (a live restart is not in the recording)."""
+        assert self.script is not None
+        if self._ready:
+            self._send()
+        entries = self.script.pop(self._settles, [])
+        while self._due:
+            seq, t_sent = self._due.pop(0)
+            got = [e for s, via in entries if via == seq for e in self.link.take(s)]
+            self.apply(got, t_sent)
+        late = [e for s, via in entries if via == -1 for e in self.link.take(s)]
+        if late:
+            self.apply(late, self.mru.t_prev)
 
     CHECK_S = 1.0       # how often (sensor time) settle() looks whether the smoother process is alive
     STUCK_S = 10.0      # fixes handed over and no estimate for this long: the smoother is restarted

@@ -20,7 +20,15 @@ same floating-point times as the live run):
 * type 1 DATA: bytes from input ``input`` received at host monotonic time ``t_rx_ns``;
 * type 2 PPS: a 1PPS edge of input ``input`` (no bytes);
 * type 3 TICK: the daemon consumed the chunks before it in one loop step; ``t_rx``
-  is the host time of the step (input 0xFFFF).
+  is the host time of the step (input 0xFFFF);
+* type 4 APPLY: where the live run applied the smoother's answers, triples of int64
+  ``(settle() call number, batch, the due batch whose wait returned it or -1 for the
+  late path)`` (input 0xFFFF, ``t_rx`` 0). The smoother process answers when it can
+  (``result_wait_ms`` 0: the loop never waits for it), so the sample an answer lands
+  at depends on the machine; a replay runs the smoother inline and applies each answer
+  at the recorded call (:meth:`GnssAiding._settle_as_recorded`), which makes the
+  replayed solution the live one byte for byte with the default settings. Written
+  after the step they belong to, so the replay reads one tick ahead.
 
 Assumptions: the writer thread flushes (and fsyncs) at least every
 ``flush_interval_s`` (<= 1 s); the loop only appends to a bounded memory
@@ -55,7 +63,8 @@ from .solution import SolutionWriter
 
 log = logging.getLogger(__name__)
 MAGIC = b"SEAPATH-RECORDING 1\n"
-T_DATA, T_PPS, T_TICK = 1, 2, 3
+T_DATA, T_PPS, T_TICK, T_APPLY = 1, 2, 3, 4
+_APPLY = struct.Struct("<qqq")
 NO_INPUT = 0xFFFF
 _REC = struct.Struct("<BHdI")
 _KIND = {DATA: T_DATA, PPS: T_PPS}
@@ -67,6 +76,12 @@ def encode_tick(now: float, chunks: list[tuple[int, Chunk]]) -> bytes:
     parts = [_REC.pack(_KIND[c.kind], i, c.t_rx, len(c.data)) + c.data for i, c in chunks]
     parts.append(_REC.pack(T_TICK, NO_INPUT, now, 0))
     return b"".join(parts)
+
+
+def encode_applies(entries: list[tuple[int, int, int]]) -> bytes:
+    """An APPLY record: where the live run applied the smoother's answers (module doc)."""
+    body = b"".join(_APPLY.pack(*e) for e in entries)
+    return _REC.pack(T_APPLY, NO_INPUT, 0.0, len(body)) + body
 
 
 def input_specs(cfg: config_mod.Config) -> list[InputSpec]:
@@ -135,6 +150,18 @@ class RecordingWriter:
     def write_tick(self, now: float, chunks: list[tuple[int, Chunk]]) -> None:
         """Queue one step's records (never blocks on the disk)."""
         data = encode_tick(now, chunks)
+        with self._lock:
+            if self._buffered + len(data) > self.section.max_buffer_bytes:
+                self.stats.dropped_bytes += len(data)
+                return
+            self._buf.append(data)
+            self._buffered += len(data)
+
+    def write_applies(self, entries: list[tuple[int, int, int]]) -> None:
+        """Queue where the smoother's answers were applied, ``(settle call, batch, via)``."""
+        if not entries:
+            return
+        data = encode_applies(entries)
         with self._lock:
             if self._buffered + len(data) > self.section.max_buffer_bytes:
                 self.stats.dropped_bytes += len(data)
@@ -237,9 +264,12 @@ class Recording:
     header: dict[str, Any]
     parts: list[Path]
     warnings: list[str] = field(default_factory=list)
+    # settle() call -> [(batch, via)] of the APPLY records read so far (see GnssAiding.script)
+    applies: dict[int, list[tuple[int, int]]] = field(default_factory=dict)
 
     def ticks(self) -> Iterator[tuple[float, list[tuple[int, Chunk]]]]:
-        """(step host time, chunks of the step) in recorded order."""
+        """(step host time, chunks of the step) in recorded order; the APPLY records met on the
+        way go into :attr:`applies`."""
         chunks: list[tuple[int, Chunk]] = []
         for part in self.parts:
             for kind, index, t_rx, data in self._records(part):
@@ -248,6 +278,9 @@ class Recording:
                     chunks = []
                 elif kind in _KIND_OF:
                     chunks.append((index, Chunk(_KIND_OF[kind], t_rx, data)))
+                elif kind == T_APPLY:
+                    for settle, seq, via in _APPLY.iter_unpack(data):
+                        self.applies.setdefault(settle, []).append((seq, via))
 
     def _records(self, part: Path) -> Iterator[tuple[int, int, float, bytes]]:
         blob = part.read_bytes()
@@ -255,7 +288,7 @@ class Recording:
         while pos + _REC.size <= len(blob):
             kind, index, t_rx, n = _REC.unpack_from(blob, pos)
             end = pos + _REC.size + n
-            if end > len(blob) or kind not in (T_DATA, T_PPS, T_TICK):
+            if end > len(blob) or kind not in (T_DATA, T_PPS, T_TICK, T_APPLY):
                 break
             yield kind, index, t_rx, blob[pos + _REC.size:end]
             pos = end
@@ -346,6 +379,10 @@ def replay_recording(directory: str | Path, solution_path: str | Path,
     cfg = cfg or recorded_config(rec)
     cal_path = config_mod.calibration_path(cfg)
     proc = Processor(cfg, calfile.load_calibration(cal_path) if cal_path else None)
+    ticks = rec.ticks()
+    ahead = next(ticks, None)          # one tick read ahead: its APPLY records are the step before's
+    if proc.gnss is not None and rec.header.get("applies"):
+        proc.gnss.script = rec.applies          # the answers where the live run applied them
     pipeline = InputPipeline(input_specs(cfg))
     stepper = NavStepper(proc)
     report = RecordingReport()
@@ -355,7 +392,8 @@ def replay_recording(directory: str | Path, solution_path: str | Path,
     feed = health.PipelineFeed(states, gnss_inputs(cfg))
     names = [sp.name for sp in input_specs(cfg)]
     with SolutionWriter(solution_path) as out:
-        for t_tick[0], chunks in rec.ticks():
+        while ahead is not None:
+            (t_tick[0], chunks), ahead = ahead, next(ticks, None)
             step = pipeline.step(chunks, defer_text=True)       # as LiveSource.next_block
             feed.step(t_tick[0], pipeline.activity(), health.last_arrivals(chunks, names),
                       proc.gnss.counters.get("smoother_unhealthy", 0) if proc.gnss is not None else 0)

@@ -153,7 +153,8 @@ class LiveSource:
         self.clock = clock
         self.readers = [make_reader(sec, spec.name, clock, spec.frames) for sec, spec in zip(cfg.input, specs)]
         record = cfg.recording.enabled if record is None else record
-        header = {"format": 1, "inputs": [s.__dict__ for s in specs], "config": config_record(cfg)}
+        header = {"format": 1, "inputs": [s.__dict__ for s in specs], "config": config_record(cfg),
+                  "applies": True}        # APPLY records: where the smoother's answers were applied
         self.recorder = RecordingWriter(cfg.log.directory, header, cfg.recording) if record else None
         self._unrecorded: tuple[float, list] | None = None     # the last drain, until after its telegrams
         self.steps = 0

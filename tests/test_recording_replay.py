@@ -32,8 +32,8 @@ def live_config(tmp: Path, imu_path: str, udp_port: int) -> config.Config:
         "output": [{"kind": "file", "path": str(tmp / "out.nmea"), "telegrams": ["GGA", "HDT", "PSXN23"]}],
         "vessel": {"lever_arm_imu_to_antenna_m": [-10.0, 2.0, -15.0], "initial_latitude_deg": 63.4},
         "log": {"directory": str(tmp / "logs")},
-        # no late answer on a loaded test machine: same bytes
-        "smoother": {"result_wait_ms": 1000.0, "result_wait_yields": False},
+        # the default smoother settings: the loop never waits for the smoother, its answers land
+        # where they land, and the recording says where (same bytes all the same)
     })
 
 
