@@ -222,8 +222,13 @@ def test_gnss_stops_or_jumps(tmp_path: Path, fault: str) -> None:
     # invalid only where the IMU was (its sender, this test, stalled on a loaded machine): not the GNSS fault's
     valid = [(t, la, q) for t, la, q in lat if not any(-0.3 < t - w < 0.6 for w in imu_lost)]
     assert valid and all(q > 0 for _, _, q in valid), f"position invalid ({len(imu_lost)} IMU-late samples)"
-    steps = [abs(b[1] - a[1]) * 111e3 for a, b in zip(valid, valid[1:])]
-    assert max(steps) < 20.0, f"the output position jumped {max(steps):.0f} m"    # 5 Hz at ~5 m/s
+    # a step between consecutive epochs beyond what the ship can sail meanwhile (5 Hz at ~5 m/s;
+    # epochs left out above leave a longer interval, on the GGA's own clock)
+    utc = {t: (m.timestamp.hour * 3600 + m.timestamp.minute * 60 + m.timestamp.second
+               + m.timestamp.microsecond * 1e-6) for t, m in sink.gga() if m.timestamp}
+    steps = [abs(b[1] - a[1]) * 111e3 - 10.0 * (utc.get(b[0], 0.0) - utc.get(a[0], 0.0))
+             for a, b in zip(valid, valid[1:])]
+    assert max(steps) < 20.0, f"the output position jumped {max(steps):.0f} m"
     if fault == "stop":
         assert any(q == 6 for _, _, q in valid), "GGA never said coasting (quality 6)"
         assert "INVALID" in [g for _, g, _, _ in states]
