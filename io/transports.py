@@ -219,6 +219,8 @@ class SerialReader(InputReader):
 class UdpReader(InputReader):
     """UDP datagrams on ``bind``:``port``; with ``group`` a multicast group joined on ``interface``."""
 
+    RECEIVE_BUFFER_BYTES = 4 << 20
+
     def __init__(self, name: str, bind: str, port: int, group: str = "", interface: str = "127.0.0.1",
                  accept: Callable[[bytes], bool] | None = None, **kw: Any) -> None:
         super().__init__(name, **kw)
@@ -230,6 +232,13 @@ class UdpReader(InputReader):
     def _session(self) -> None:
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            # room for bursts while this thread waits for a CPU (the default 208 KiB is 34 ms of a
+            # 6 MB/s junk flood, and the good datagrams behind it are lost); the kernel caps it at
+            # net.core.rmem_max
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, self.RECEIVE_BUFFER_BYTES)
+        except OSError as e:
+            log.debug("%s: receive buffer stays at the default (%s)", self.name, e)
         sock.bind((self.group or self.bind, self.port))
         if self.group:
             mreq = struct.pack("4s4s", socket.inet_aton(self.group), socket.inet_aton(self.interface))
