@@ -149,19 +149,14 @@ class RecordingWriter:
 
     def write_tick(self, now: float, chunks: list[tuple[int, Chunk]]) -> None:
         """Queue one step's records (never blocks on the disk)."""
-        data = encode_tick(now, chunks)
-        with self._lock:
-            if self._buffered + len(data) > self.section.max_buffer_bytes:
-                self.stats.dropped_bytes += len(data)
-                return
-            self._buf.append(data)
-            self._buffered += len(data)
+        self._queue(encode_tick(now, chunks))
 
     def write_applies(self, entries: list[tuple[int, int, int]]) -> None:
         """Queue where the smoother's answers were applied, ``(settle call, batch, via)``."""
-        if not entries:
-            return
-        data = encode_applies(entries)
+        if entries:
+            self._queue(encode_applies(entries))
+
+    def _queue(self, data: bytes) -> None:
         with self._lock:
             if self._buffered + len(data) > self.section.max_buffer_bytes:
                 self.stats.dropped_bytes += len(data)
