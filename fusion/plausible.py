@@ -23,7 +23,8 @@ The limits are wider than any sensor or vessel seapath is for, never tuned to da
 :func:`record_problem` names what is wrong with a record (None if nothing);
 :func:`imu_problems` does the same for a block of IMU samples, vectorised. The replay
 readers (:mod:`seapath.io.textfiles`) stop at such a value with file and line; the
-live processor counts and drops it (``rejected_<kind>_<reason>``).
+live processor counts it per reason (``imu_implausible``, ``implausible_<kind>_<reason>``)
+and drops it, or, for an IMU sample whose time is good, holds the last good increments.
 """
 from __future__ import annotations
 
@@ -95,7 +96,7 @@ def imu_problems(t: np.ndarray, dtheta: np.ndarray, dv: np.ndarray, t_prev: floa
     n = t.size
     if n <= 4:                       # the live loop's one sample a step: scalar maths, a few microseconds
         return np.array(_few(t.tolist(), np.asarray(dtheta).tolist(), np.asarray(dv).tolist(), t_prev), dtype=bool)
-    bad = ~(np.isfinite(t) & (np.abs(t) <= MAX_ABS_T_S))
+    bad = bad_times(t)
     bad |= ~(np.isfinite(dtheta).all(axis=1) & np.isfinite(dv).all(axis=1))
     if n == 0:
         return bad
@@ -107,6 +108,12 @@ def imu_problems(t: np.ndarray, dtheta: np.ndarray, dv: np.ndarray, t_prev: floa
         bad |= _norm(dtheta) > MAX_RATE_RAD_S * span
         bad |= _norm(dv) > MAX_ACCEL_M_S2 * span
     return bad
+
+
+def bad_times(t: np.ndarray) -> np.ndarray:
+    """Boolean mask: times no sensor time base has (non-finite, or beyond ``MAX_ABS_T_S``)."""
+    t = np.asarray(t, dtype=float)
+    return ~(np.isfinite(t) & (np.abs(t) <= MAX_ABS_T_S))
 
 
 def _few(t: list[float], dtheta: list[list[float]], dv: list[list[float]], t_prev: float) -> list[bool]:

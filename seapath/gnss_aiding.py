@@ -315,7 +315,11 @@ _RECORDS = ("fix", "vel", "heading")     # the messages that make an epoch's sta
 class GnssAiding:
     """Feeds the smoother from the processor and applies its estimates (see module doc)."""
 
-    _settles = 0                                          # (set per instance in __init__)
+    # Where each answer was applied, so that a replay applies it at the same point (the live
+    # smoother's answers come when they come): (settle() call number, batch, the due batch
+    # whose wait returned it, or -1 for the late path). Live: journal is a list, taken by
+    # the recorder; replay: script maps settle() call numbers to their (batch, via).
+    _settles = 0
     journal: list[tuple[int, int, int]] | None = None
     script: dict[int, list[tuple[int, int]]] | None = None
 
@@ -344,13 +348,6 @@ class GnssAiding:
         self.integrity = IntegrityMonitor()             # the smoother's own consistency (fusion.integrity)
         self._t_started = -math.inf                     # the smoother's first input
         self._t_stuck_from = -math.inf                  # the latest stuck restart (its silence counts once)
-        # Where each answer was applied, so that a replay applies it at the same point (the live
-        # smoother's answers come when they come): (settle() call number, batch, the due batch
-        # whose wait returned it, or -1 for the late path). Live: journal is a list, taken by
-        # the recorder; replay: script maps settle() call numbers to their (batch, via).
-        self._settles = 0
-        self.journal: list[tuple[int, int, int]] | None = None
-        self.script: dict[int, list[tuple[int, int]]] | None = None
 
     @staticmethod
     def config(cfg: Any) -> SmootherConfig:

@@ -33,7 +33,7 @@ from .fusion.lever import MotionBlock, MotionPoints, snapshot_values
 from .fusion.mru import NOMINAL, Mru
 from .fusion.rotation import quat_to_dcm_point
 from .fusion.navigator import QUALITY_DR, QUALITY_NONE, PositionTracker
-from .fusion.plausible import MAX_ABS_T_S, imu_problems, record_problem
+from .fusion.plausible import bad_times, imu_problems, record_problem
 from .fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading, SpeedLog, UtcTime
 
 log = logging.getLogger(__name__)
@@ -266,7 +266,8 @@ class Processor:
         """Process a block of IMU samples and the aiding records (anything with a ``t``).
 
         Samples and records that no sensor can give (:mod:`seapath.fusion.plausible`) are
-        counted per reason and dropped: a dropped sample is a missing one to the core.
+        counted per reason; records and samples with impossible times are dropped, a sample
+        with impossible increments holds the last good ones (:meth:`_plausible`).
         """
         imu = self._plausible(imu)
         self.add_events(events)
@@ -296,7 +297,7 @@ class Processor:
         if bad.any():
             self._reject("imu_implausible", int(bad.sum()), f"IMU sample at t={float(imu.t[bad][0])!r}: time or "
                          f"increments beyond what an IMU can give (dtheta {imu.dtheta[bad][0]}, dv {imu.dv[bad][0]})")
-            t_bad = ~(np.isfinite(imu.t) & (np.abs(imu.t) <= MAX_ABS_T_S))
+            t_bad = bad_times(imu.t)
             imu = imu.take(~t_bad)
             bad = bad[~t_bad]
             dth, dv = imu.dtheta.copy(), imu.dv.copy()
