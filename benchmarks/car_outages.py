@@ -61,7 +61,8 @@ def horizontal_error_at_fixes(sol: dict, fixes) -> tuple[np.ndarray, np.ndarray]
     return fixes.t[ok], np.hypot(dn, de)
 
 
-def _withheld(src: Path, dst: Path, t0: float, t1: float) -> None:
+def withheld(src: Path, dst: Path, t0: float, t1: float) -> None:
+    """``src`` without its data lines with t0 <= t < t1, written to ``dst``."""
     keep = [l for l in src.read_text().splitlines()
             if l.startswith("#") or not l.strip() or not (t0 <= float(l.split()[0]) < t1)]
     dst.write_text("\n".join(keep) + "\n")
@@ -70,8 +71,8 @@ def _withheld(src: Path, dst: Path, t0: float, t1: float) -> None:
 def replay(data: Path, work: Path, gap: tuple[float, float] | None) -> dict:
     gnss, vel = data / "gnss.txt", data / "gnss_vel.txt"
     if gap is not None:
-        _withheld(gnss, work / "gnss.txt", *gap)
-        _withheld(vel, work / "gnss_vel.txt", *gap)
+        withheld(gnss, work / "gnss.txt", *gap)
+        withheld(vel, work / "gnss_vel.txt", *gap)
         gnss, vel = work / "gnss.txt", work / "gnss_vel.txt"
     out = work / "solution.csv"
     rep = run_replay(ReplayInputs(str(data / "imu.txt"), gnss=str(gnss), gnss_vel=str(vel)), out,

@@ -29,6 +29,7 @@ from seapath.daemon import Daemon
 from seapath.io.nmea import checksum
 from seapath.sim.scenarios import get_scenario, override
 from seapath.sources import SimulatorEmitter
+from benchmarks.faults import FLOOD
 from loopback import UdpSink, free_udp_port
 from test_io_serial_pty import Cable, wait_for
 
@@ -88,6 +89,13 @@ class Rig:
         assert not self.thread.is_alive()
 
 
+def udp_imu(tmp: Path, **health) -> tuple[int, int, Sink, config.Config]:
+    """Ports of a UDP IMU and a UDP GNSS input, the telegram sink, the daemon's configuration."""
+    imu_port, gnss_port, sink = free_udp_port(), free_udp_port(), Sink()
+    imu = {"name": "imu", "kind": "udp", "role": "imu", "address": "127.0.0.1", "port": imu_port}
+    return imu_port, gnss_port, sink, daemon_config(tmp, imu, gnss_port, sink.port, **health)
+
+
 def udp_sender(port: int, transform=None):
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 
@@ -143,9 +151,7 @@ def test_imu_cable_pulled_outputs_invalid_within_100_ms_and_back(tmp_path: Path)
 
 
 def test_imu_clock_jumps_back_daemon_navigates_on(tmp_path: Path) -> None:
-    imu_port, gnss_port, sink = free_udp_port(), free_udp_port(), Sink()
-    imu = {"name": "imu", "kind": "udp", "role": "imu", "address": "127.0.0.1", "port": imu_port}
-    cfg = daemon_config(tmp_path, imu, gnss_port, sink.port)
+    imu_port, gnss_port, sink, cfg = udp_imu(tmp_path)
     emitter = SimulatorEmitter(udp_sender(imu_port), udp_sender(gnss_port), speedup=2.0)
     rig = Rig(cfg, emitter, sink, 10.0).start()
     try:
@@ -182,9 +188,7 @@ def shift_gga(window: tuple[float, float], dlat_deg: float, emitter_ref: list):
 
 @pytest.mark.parametrize("fault", ["stop", "jump"])
 def test_gnss_stops_or_jumps(tmp_path: Path, fault: str) -> None:
-    imu_port, gnss_port, sink = free_udp_port(), free_udp_port(), Sink()
-    imu = {"name": "imu", "kind": "udp", "role": "imu", "address": "127.0.0.1", "port": imu_port}
-    cfg = daemon_config(tmp_path, imu, gnss_port, sink.port, gnss_degraded_after_s=0.5, gnss_invalid_after_s=1.5)
+    imu_port, gnss_port, sink, cfg = udp_imu(tmp_path, gnss_degraded_after_s=0.5, gnss_invalid_after_s=1.5)
     t0 = get_scenario("transit").t0_s
     # an outage of 10 s; a jump of 1.6 s (8 fixes: longer, and ten rejected in a row restart the smoother
     # on the new position, as they should when the antenna really is elsewhere)
@@ -265,35 +269,19 @@ def test_every_sensor_absent_sends_the_invalid_forms(tmp_path: Path) -> None:
     assert d.states is not None and d.states.imu.state == "ABSENT"
 
 
-FLOOD = r"""
-import random, socket, sys, time
-port, rate, seconds = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
-rnd, s = random.Random(7), socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-t0, n = time.monotonic(), 0
-while time.monotonic() - t0 < seconds:
-    while n < (time.monotonic() - t0) * rate:
-        s.sendto((b"\xa5\x5a" + rnd.randbytes(60)) * 20, ("127.0.0.1", port))   # sync pairs in junk
-        n += 1
-    time.sleep(0.002)
-print(n)
-"""
-
-
 def test_junk_flood_on_the_imu_port_neither_starves_the_outputs_nor_loses_good_frames(tmp_path: Path) -> None:
     """5,000 junk datagrams a second on the IMU's UDP port, each with twenty sync pairs (0.3 ms of
     frame decoding each): the outputs dropped to 4.7 Hz with gaps of 1.7 s and frames were lost.
     Now the reader drops what cannot be frames; every good frame is navigated on (issue 22 item 2)."""
     import subprocess
     import sys
-    imu_port, gnss_port, sink = free_udp_port(), free_udp_port(), Sink()
-    imu = {"name": "imu", "kind": "udp", "role": "imu", "address": "127.0.0.1", "port": imu_port}
-    cfg = daemon_config(tmp_path, imu, gnss_port, sink.port)
+    imu_port, gnss_port, sink, cfg = udp_imu(tmp_path)
     emitter = SimulatorEmitter(udp_sender(imu_port), udp_sender(gnss_port), speedup=1.0)
     rig = Rig(cfg, emitter, sink, 12.0).start()
     try:
         wait_for(lambda: emitter.frames > 400, 10.0)
         t0, f0 = time.monotonic(), emitter.frames
-        flood = subprocess.run([sys.executable, "-c", FLOOD, str(imu_port), "5000", "4.0"],
+        flood = subprocess.run([sys.executable, "-c", FLOOD, str(imu_port), "5000", "4.0", "sync"],
                                capture_output=True, text=True, timeout=60)
         t1, f1 = time.monotonic(), emitter.frames
         time.sleep(0.5)

@@ -10,15 +10,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from benchmarks.car_outages import CONFIG, LEVER, horizontal_error_at_fixes, withheld
 from seapath import config
 from seapath.io import textfiles
 from seapath.replay import ReplayInputs, run_replay
 from seapath.solution import read_solution
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "gnss_imu_drive"
-CONFIG = Path(__file__).resolve().parents[1] / "config" / "examples" / "gnss_imu_drive.toml"
 pytestmark = pytest.mark.skipif(not (DATA / "imu.txt").exists(), reason=f"dataset not found at {DATA}")
-LEVER = (0.0, -0.05, 0.0)
 
 
 @pytest.fixture(scope="module")
@@ -28,14 +27,6 @@ def replayed(tmp_path_factory):
                                   gnss_vel=str(DATA / "gnss_vel.txt")), out, config.load(CONFIG),
                      lever_arm_antenna=LEVER, progress=False)
     return rep, read_solution(out)
-
-
-def _horizontal_error_at_fixes(sol, gnss):
-    idx = np.minimum(np.searchsorted(sol["t"], gnss.t), len(sol["t"]) - 1)
-    ok = np.abs(sol["t"][idx] - gnss.t) < 0.006
-    dn = (np.radians(sol["lat"][idx[ok]]) - gnss.lat[ok]) * 6.371e6
-    de = (np.radians(sol["lon"][idx[ok]]) - gnss.lon[ok]) * 6.371e6 * np.cos(gnss.lat[ok])
-    return gnss.t[ok], np.hypot(dn, de)
 
 
 def test_real_replay_runs_at_the_data_rate(replayed):
@@ -59,26 +50,21 @@ def test_smoothed_position_follows_rtk(replayed):
     within decimetres of the RTK fixes (measured median 0.23 m; the dataset README notes the
     IMU time tags may lag 30-50 ms, 0.4 m at 10 m/s)."""
     _, sol = replayed
-    _, err = _horizontal_error_at_fixes(sol, textfiles.read_gnss_positions(DATA / "gnss.txt"))
+    _, err = horizontal_error_at_fixes(sol, textfiles.read_gnss_positions(DATA / "gnss.txt"))
     assert np.nanmedian(err) < 0.5
     assert np.nanpercentile(err, 95) < 2.0
 
 
 def test_withheld_gnss_while_moving_is_dead_reckoning_then_recovers(tmp_path):
-    lines = (DATA / "gnss.txt").read_text().splitlines()
     t_gap = (243500.0, 243530.0)                  # 30 s while driving
-    keep = [l for l in lines if l.startswith("#") or not (t_gap[0] <= float(l.split()[0]) < t_gap[1])]
-    gappy = tmp_path / "gnss_gap.txt"
-    gappy.write_text("\n".join(keep) + "\n")
-    vel = [l for l in (DATA / "gnss_vel.txt").read_text().splitlines()
-           if l.startswith("#") or not (t_gap[0] <= float(l.split()[0]) < t_gap[1])]
-    gappy_vel = tmp_path / "vel_gap.txt"
-    gappy_vel.write_text("\n".join(vel) + "\n")
+    gappy, gappy_vel = tmp_path / "gnss_gap.txt", tmp_path / "vel_gap.txt"
+    withheld(DATA / "gnss.txt", gappy, *t_gap)
+    withheld(DATA / "gnss_vel.txt", gappy_vel, *t_gap)
     out = tmp_path / "s.csv"
     run_replay(ReplayInputs(str(DATA / "imu.txt"), gnss=str(gappy), gnss_vel=str(gappy_vel)), out,
                config.load(CONFIG), lever_arm_antenna=LEVER, progress=False)
     sol = read_solution(out)
-    t, err = _horizontal_error_at_fixes(sol, textfiles.read_gnss_positions(DATA / "gnss.txt"))
+    t, err = horizontal_error_at_fixes(sol, textfiles.read_gnss_positions(DATA / "gnss.txt"))
     end = err[np.searchsorted(t, t_gap[1] - 0.3)]
     assert end < 20.0, end          # coasting 30 s on this low-cost car IMU: measured about 5 m
     inside = (sol["t"] > t_gap[0] + 5) & (sol["t"] < t_gap[1])
