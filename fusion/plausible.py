@@ -134,3 +134,19 @@ def _norm(a: np.ndarray) -> np.ndarray:
     """Row norms without overflow (1e300 stays 1e300); nan counts as 0 (caught as non-finite)."""
     a = np.nan_to_num(np.asarray(a, dtype=float), nan=0.0, posinf=np.inf, neginf=np.inf)
     return np.hypot(np.hypot(a[:, 0], a[:, 1]), a[:, 2])
+
+
+def held_increments(bad: np.ndarray, dtheta: np.ndarray, dv: np.ndarray,
+                    last: tuple[np.ndarray, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The increments with each ``bad`` sample's replaced by the last good sample's (``last``:
+    the one before the block, or None), and the mask of samples to keep: a bad sample before
+    any good one has nothing to hold and is dropped. A hold, not a drop: the rotation of the
+    sample's interval is not lost."""
+    dth, dvv = np.array(dtheta, dtype=float), np.array(dv, dtype=float)
+    keep = np.ones(bad.size, bool) if last is not None else np.cumsum(~bad) > 0
+    for i in range(bad.size):
+        if not bad[i]:
+            last = (dth[i], dvv[i])
+        elif last is not None:
+            dth[i], dvv[i] = last
+    return dth, dvv, keep

@@ -33,7 +33,7 @@ from .fusion.lever import MotionBlock, MotionPoints, snapshot_values
 from .fusion.mru import NOMINAL, Mru
 from .fusion.rotation import quat_to_dcm_point
 from .fusion.navigator import QUALITY_DR, QUALITY_NONE, PositionTracker
-from .fusion.plausible import bad_times, imu_problems, record_problem
+from .fusion.plausible import bad_times, held_increments, imu_problems, record_problem
 from .fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading, SpeedLog, UtcTime
 
 log = logging.getLogger(__name__)
@@ -297,19 +297,10 @@ class Processor:
         if bad.any():
             self._reject("imu_implausible", int(bad.sum()), f"IMU sample at t={float(imu.t[bad][0])!r}: time or "
                          f"increments beyond what an IMU can give (dtheta {imu.dtheta[bad][0]}, dv {imu.dv[bad][0]})")
-            t_bad = bad_times(imu.t)
-            imu = imu.take(~t_bad)
-            bad = bad[~t_bad]
-            dth, dv = imu.dtheta.copy(), imu.dv.copy()
-            last = self._last_good_increments
-            for i in range(imu.t.size):
-                if not bad[i]:
-                    last = (dth[i], dv[i])
-                elif last is not None:
-                    dth[i], dv[i] = last
-            imu = ImuArrays(imu.t, dth, dv, imu.temperature, imu.mag)
-            if self._last_good_increments is None:        # before the first good sample nothing to hold: dropped
-                imu = imu.take(np.cumsum(~bad) > 0)
+            t_ok = ~bad_times(imu.t)
+            imu = imu.take(t_ok)
+            dth, dv, keep = held_increments(bad[t_ok], imu.dtheta, imu.dv, self._last_good_increments)
+            imu = ImuArrays(imu.t, dth, dv, imu.temperature, imu.mag).take(keep)
         if imu.t.size:
             self._t_imu_last = float(imu.t[-1])
             self._last_good_increments = (imu.dtheta[-1].copy(), imu.dv[-1].copy())
