@@ -50,7 +50,7 @@ from numpy.typing import NDArray
 from . import earth
 from .gnss_factors import heading_factor, position_lever_factor, velocity_factor, velocity_lever_factor
 from .earth import C_ne_point, ecef_to_lla_point, gravity_point, lla_to_ecef_point
-from .smoother_terms import RateHistory, first_true, hann_mean, line_at_zero, rate_over_ground_b, rotation_compensated
+from .smoother_terms import RateHistory, first_true, hull_lowpass_at_zero, line_at_zero, rate_over_ground_b, rotation_compensated
 from .smoother_types import SmootherConfig, SmootherEstimate
 from .smoother_window import WindowPolicy
 from .types import GnssFix, GnssVelocity, Heading
@@ -110,7 +110,9 @@ class GnssSmoother:
                          "smoother_errors": 0, "nis_fixes": 0.0, "dof_fixes": 0, "nis_velocities": 0.0,
                          "dof_velocities": 0, "nis_headings": 0.0, "dof_headings": 0, "restarts": 0}
         self.last_restart = ""                       # why the latest restart happened
-        self._initial_attitude: tuple[Array, float, float] | None = None   # (C_nb, sigma tilt, sigma heading)
+        # (C_nb, sigma tilt, sigma heading, its time): see set_initial_attitude
+        self._initial_attitude: tuple[Array, float, float, float] | None = None
+        self.life_states = 0                         # states since the latest (re)start: the warm-up counts these
         self._smoother = self._new_smoother()
         self._lagged: SmootherEstimate | None = None
         self.last_error = ""
@@ -152,9 +154,35 @@ class GnssSmoother:
         prm.setFactorization("QR")                       # P1: Cholesky rejects the early, ill-conditioned system
         return gtsam.IncrementalFixedLagSmoother(self.cfg.lag_s, prm)
 
-    def set_initial_attitude(self, C_nb: Array, sigma_tilt_rad: float, sigma_heading_rad: float) -> None:
-        """Attitude prior for the first state (from the MRU's levelling and heading)."""
-        self._initial_attitude = (np.asarray(C_nb, dtype=float), sigma_tilt_rad, sigma_heading_rad)
+    def set_initial_attitude(self, C_nb: Array, sigma_tilt_rad: float, sigma_heading_rad: float,
+                             t: float = math.nan) -> None:
+        """Attitude prior for the first state and for restarts after a divergence (the MRU's
+        attitude at sensor time ``t``; NaN: at the latest IMU sample given)."""
+        self._initial_attitude = (np.asarray(C_nb, dtype=float), sigma_tilt_rad, sigma_heading_rad,
+                                  float(t) if math.isfinite(t) else self.t_imu)
+
+    def _initial_attitude_now(self) -> tuple[Array, float, float]:
+        """The attitude prior carried from its time to the latest IMU sample with the gyro rates.
+
+        It arrives about once a second and a restart may come at any time in between: in a
+        seaway of 10 deg/s of roll rate an attitude 0.5 s old is 5 deg off, which the first
+        fixes of a 40 m lever arm read as metres of position error (and reject)."""
+        assert self._initial_attitude is not None
+        C_nb, s_tilt, s_head, t0 = self._initial_attitude
+        h = self._rates
+        if math.isfinite(t0) and len(h) > 1 and t0 < self.t_imu:
+            lo = int(h.t.searchsorted(t0, side="right"))
+            if lo < len(h):
+                if t0 < h.t[0] - 0.05:                           # older than the rates kept: cannot carry it
+                    s_tilt, s_head = max(s_tilt, 5.0 * DEG), max(s_head, 5.0 * DEG)
+                dt = np.diff(h.t[max(lo - 1, 0):])
+                if dt.size < len(h) - lo:
+                    dt = np.r_[dt[:1] if dt.size else [0.0], dt]
+                R = gtsam.Rot3(C_nb)
+                for phi in (h.w[lo:] - self.bias.gyroscope()) * dt[:, None]:
+                    R = R.compose(gtsam.Rot3.Expmap(phi))
+                C_nb = R.matrix()
+        return C_nb, s_tilt, s_head
 
     @property
     def initialised(self) -> bool:
@@ -239,9 +267,8 @@ class GnssSmoother:
     def _integrate(self, t: Array, dts: Array, w_all: Array, f_all: Array, i: int, k: int) -> None:
         """Preintegrate samples ``i..k-1`` with a usable interval (0 < dt <= ``max_imu_gap_s``), and keep
         their rates. A longer interval lost the increments of the samples missing in it (the MRU
-        core skips it as well, ``MruConfig.max_gap_s``)."""
-        if self.pim is None:
-            return
+        core skips it as well, ``MruConfig.max_gap_s``). Before the first state only the rates
+        are kept (the lever-arm velocity and the attitude prior need them)."""
         dt = dts[i:k]
         ok = (0.0 < dt) & (dt <= self.cfg.max_imu_gap_s)
         if ok.all():                                # views: the same rows as by index
@@ -249,9 +276,10 @@ class GnssSmoother:
         else:
             used = np.flatnonzero(ok) + i
             w_u, f_u, dt_u, t_u = w_all[used], f_all[used], dts[used], t[used]
-        integrate = self.pim.integrateMeasurement
-        for f, w, d in zip(f_u, w_u, dt_u.tolist()):
-            integrate(f, w, d)
+        if self.pim is not None:
+            integrate = self.pim.integrateMeasurement
+            for f, w, d in zip(f_u, w_u, dt_u.tolist()):
+                integrate(f, w, d)
         self._rates.add(t_u - 0.5 * dt_u, w_u)
 
     def _rate_at(self, t: float) -> Array:
@@ -274,11 +302,12 @@ class GnssSmoother:
         The antenna moves with the hull; the gyro also senses the vibration of its mount
         (machinery, 10-50 Hz), which does not move the antenna: on a 14.5 m arm 0.03 deg of
         10 Hz vibration is 0.48 m/s of apparent antenna velocity, ten Doppler sigmas. The rates
-        are averaged with a Hann window of ``lever_rate_window_s`` (0.38 s) centred on ``t``:
-        past 10 Hz it passes at most 0.4 % (0.11 deg at 10 Hz on 14.5 m: 7 mm/s), and being
-        symmetric it does not lag; a 5 s wave's rate it misses by 0.4 % (its curvature: 5 mm/s at
-        5 deg/s on 14.5 m). The straight line
-        through the last 0.2 s used before, taken at its end, kept half of a 10 Hz vibration.
+        go through a symmetric low-pass of ``lever_rate_window_s`` (0.6 s) centred on ``t``
+        (:func:`hull_lowpass_at_zero`): past 10 Hz it passes at most 0.01 %, a ship's motion
+        below 1 Hz at 99.93 % or better, and it does not lag. (The Hann mean of 0.38 s used
+        before passed a 5 s roll at 99.6 %: the lever-arm estimate took that up as 0.4 % of
+        extra length, a false disagreement on a 40 m mast; the straight line through the last
+        0.2 s before that kept half of a 10 Hz vibration.)
         Needs the samples up to ``t + lever_rate_window_s / 2``: the velocity factor of a state
         waits for them (:meth:`_flush_velocities`).
         """
@@ -286,7 +315,7 @@ class GnssSmoother:
         hw = 0.5 * self.cfg.lever_rate_window_s
         lo, hi = h.t.searchsorted((t - hw, t + hw), side="right")
         if hi > lo:
-            w = hann_mean(h.t[lo:hi] - t, h.w[lo:hi], hw)
+            w = hull_lowpass_at_zero(h.t[lo:hi] - t, h.w[lo:hi], hw)
         else:
             w = h.w[-1] if len(h) else np.zeros(3)
         return w - self.bias.gyroscope()
@@ -354,11 +383,18 @@ class GnssSmoother:
         fix = ep.fix
         self._set_origin(fix.lat, fix.lon, fix.h)
         self._w_ie_n0 = earth.earth_rate_n(fix.lat)
-        C_nb, s_tilt, s_head = self._initial_attitude
+        if not len(self._rates):
+            return []                                   # no IMU yet: nothing to predict with, no lever-arm rate
+        C_nb, s_tilt, s_head = self._initial_attitude_now()
         C_n0b = self._C_n0_n(fix.lat, fix.lon) @ C_nb
         p_imu = self._to_n0(fix.lat, fix.lon, fix.h) - C_n0b @ self.lever
         v0 = np.zeros(3) if ep.vel is None else np.array(ep.vel.vel_n, dtype=float)
         v0 = np.where(np.isfinite(v0), v0, 0.0)
+        if ep.vel is not None:
+            # the fix's velocity is the antenna's: the IMU's lacks the lever-arm velocity w x L, metres
+            # per second on a tall mast in a seaway (3 m/s at 0.1 rad/s pitch rate on 40 m)
+            w_b = rate_over_ground_b(self._rate_at(self.t_imu), C_n0b, self._w_ie_n0)
+            v0 = v0 - C_n0b @ np.cross(w_b, self.lever)
         pose = gtsam.Pose3(gtsam.Rot3(C_n0b), p_imu)
         sig_p = self._pos_sigma(fix)
         c = self.cfg
@@ -442,6 +478,7 @@ class GnssSmoother:
         self.k, self.t_state = j, t_j
         self.times[j] = t_j
         self.counters["states"] += 1
+        self.life_states += 1
         self._held = None
         if self.window.hold(t_j, dt_ij, len(stamps) // self.keys_per_state, self._fix_sigma_h(ep)):
             # the next state's update takes this one: that state predicts from this one's prediction
@@ -478,10 +515,11 @@ class GnssSmoother:
         self.counters["restarts"] = self.counters.get("restarts", 0) + 1
         self.last_restart = why
         self.rejected_in_row = 0
+        self.life_states = 0
         if keep_attitude and self.nav is not None and self.origin is not None:
             lat, lon, _ = self._to_lla(self.nav.pose().translation())
             C_nb = self._C_n0_n(lat, lon).T @ self.nav.pose().rotation().matrix()
-            self._initial_attitude = (C_nb, 1.0 * DEG, 2.0 * DEG)
+            self._initial_attitude = (C_nb, 1.0 * DEG, 2.0 * DEG, self.t_imu)
         if self.cfg.estimate_lever and np.all(np.isfinite(self.lever)):
             # what was learnt of the lever arm carries over (widened: the restart may be its fault)
             # (no wider than the first prior: each restart would loosen a configured arm further)
@@ -674,7 +712,7 @@ class GnssSmoother:
         return SmootherEstimate(t=self.times[j], lat=lat, lon=lon, h=h, C_nb=C_n_n0 @ R, vel_n=C_n_n0 @ vel,
                                 accel_bias_b=np.array(bias.accelerometer()), gyro_bias_b=np.array(bias.gyroscope()),
                                 cov_att_n=cov_att, cov_pos_n=cov_pos, lagged=lagged, healthy=self.healthy,
-                                warm=self.counters["states"] >= self.cfg.warmup_states,
+                                warm=self.life_states >= self.cfg.warmup_states,
                                 gnss_age_s=max(0.0, self.times[j] - self.last_fix_t),
                                 counts=None if lagged else {**self.counters, **self._lever_counts(),
                                                             "last_restart": self.last_restart},
@@ -697,7 +735,7 @@ class GnssSmoother:
     @property
     def healthy(self) -> bool:
         """Past the warm-up and not rejecting the current fixes."""
-        return self.counters["states"] >= self.cfg.warmup_states and self.rejected_in_row == 0
+        return self.life_states >= self.cfg.warmup_states and self.rejected_in_row == 0
 
     def _lagged_estimate(self) -> SmootherEstimate | None:
         """The oldest state still in the window: smoothed over the whole lag (delayed output)."""

@@ -106,18 +106,30 @@ def line_at_zero(tau: Array, y: Array) -> Array:
     return y_mean - (d @ y) * (tau_mean / dd)
 
 
-def hann_mean(tau: Array, y: Array, half_width: float) -> Array:
-    """The mean of the rows of ``y`` (N, 3) at abscissae ``tau`` (N,), Hann-weighted over ``|tau| < half_width`` (3,).
+HULL_CUTOFF_HZ = 5.0       # the hull's motion is below 2 Hz; a mount's vibration above 10 Hz
+HULL_KAISER_BETA = 8.0     # side lobes below -80 dB
 
-    The weights ``(1 + cos(pi tau / half_width)) / 2`` make a low-pass of width ``2 half_width``
-    centred on 0: its response falls as ``1/f^3`` past its first null at ``1 / half_width``
-    (a rectangle's only as ``1/f``), and being symmetric it has no lag. No row inside: the nearest row.
+
+def hull_lowpass_at_zero(tau: Array, y: Array, half_width: float) -> Array:
+    """The rows of ``y`` (N, 3) at abscissae ``tau`` (N,) low-passed and taken at 0 (3,).
+
+    A windowed sinc: cutoff ``HULL_CUTOFF_HZ``, Kaiser window (``HULL_KAISER_BETA``) of width
+    ``2 half_width``, weights normalised to sum to one (a constant passes exactly, and a
+    straight line too where the samples lie evenly about 0). At 0.6 s and 200 Hz it passes a
+    ship's motion at 99.998 % (0.2 Hz), 99.995 % (0.5 Hz), 99.93 % (1 Hz), and at most 0.01 %
+    of anything between 10 and 50 Hz. The Hann mean used before (0.38 s) passed 0.4 % of 10 Hz
+    but only 99.6 % of a 5 s roll, which a lever arm fitted to the rates took up as 0.4 % of
+    extra length (13 cm on 33 m of mast, beyond the disagreement test). Symmetric: no lag.
+    No row inside: the nearest row.
     """
-    w = 0.5 * (1.0 + np.cos(np.pi * np.clip(tau / half_width, -1.0, 1.0)))
-    s = float(w.sum())
+    x = tau / half_width
+    inside = np.abs(x) < 1.0
+    win = np.i0(HULL_KAISER_BETA * np.sqrt(np.clip(1.0 - x * x, 0.0, None))) * inside
+    k = win * np.sinc(2.0 * HULL_CUTOFF_HZ * tau)
+    s = float(k.sum())
     if not s > 0.0:
         return y[int(np.argmin(np.abs(tau)))] if tau.size else np.zeros(3)
-    return (w @ y) / s
+    return (k @ y) / s
 
 
 def first_true(mask: NDArray[np.bool_]) -> int:

@@ -37,7 +37,7 @@ class SmootherConfig:
     prior_gyro_bias_rad_s: float = 0.02 * DEG
     max_state_interval_s: float = 1.0
     max_imu_gap_s: float = 0.5                        # a longer IMU interval is a gap: not integrated (MRU likewise)
-    lever_rate_window_s: float = 0.38                 # Hann window of the hull rate for w x L (see _hull_rate)
+    lever_rate_window_s: float = 0.6                  # low-pass window of the hull rate for w x L (see _hull_rate)
     gate_sigma: float = 6.0
     huber_k: float = 2.0
     position_correlation_s: float = 60.0              # GNSS position error correlation time

@@ -374,11 +374,13 @@ class GnssAiding:
         self.history.add(t, mb)
         if not self.mru.levelled or mb.dtheta_b is None:
             return
-        if not self._initialised or t[-1] - self._t_init > 10.0:
-            # the attitude prior for the first state and for restarts after a divergence
+        if not self._initialised or t[-1] - self._t_init >= 1.0:
+            # the attitude prior for the first state and for restarts after a divergence, with its
+            # time: the smoother carries it to the moment it needs it on its gyro rates
             sig = self.mru.kf.sigma_attitude
             s_head = float(sig[2]) if self.mru.heading_known else 3.0
-            self._post("init", quat_to_dcm_point(self.mru.q), max(float(max(sig[0], sig[1])), 0.5 * DEG), s_head)
+            self._post("init", quat_to_dcm_point(self.mru.q), max(float(max(sig[0], sig[1])), 0.5 * DEG), s_head,
+                       float(t[-1]))
             if not self._initialised and not math.isfinite(self._t_started):
                 self._t_started = float(t[-1])             # the smoother's first input (stuck watchdog)
             self._initialised, self._t_init = True, float(t[-1])

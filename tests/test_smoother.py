@@ -65,8 +65,11 @@ def test_process_link_runs_the_smoother_in_its_own_process():
         from seapath.fusion.types import GnssFix
         t = np.arange(1, 201) * 0.005
         dv = np.tile([0.0, 0.0, -9.82 * 0.005], (200, 1))
-        fix = GnssFix(0.0, math.radians(63.4), math.radians(10.4), 40.0, 0.5, 0.5, 1.0)
-        link.send("batch", 1, [("init", (np.eye(3), 0.01, 0.01)), ("fix", (fix,)), ("imu", (t, np.zeros((200, 3)), dv))])
+        fix = GnssFix(0.2, math.radians(63.4), math.radians(10.4), 40.0, 0.5, 0.5, 1.0)
+        w = np.zeros((200, 3))
+        # the first state waits for IMU increments before it (the lever-arm velocity needs the rates)
+        link.send("batch", 1, [("init", (np.eye(3), 0.01, 0.01)), ("imu", (t[:40], w[:40], dv[:40])),
+                               ("fix", (fix,)), ("imu", (t[40:], w[40:], dv[40:]))])
         got = link.results(1, wait_s=20.0)
         assert got and got[0].lat == pytest.approx(math.radians(63.4), abs=1e-6)
     finally:

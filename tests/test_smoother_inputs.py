@@ -34,14 +34,18 @@ def test_lever_arm_rate_follows_the_hull_without_lag():
     sm = _smoother_with_rates(t_mid, w0 + np.outer(t_mid, slope))
     t = 1.0
     assert np.allclose(sm._hull_rate(t), w0 + slope * t, atol=1e-12)
-    # a 5 s wave of 5 deg/s amplitude: missed by less than 0.5 % (its curvature over 0.38 s)
-    w_wave = 0.087 * np.sin(2 * np.pi * t_mid / 5.0)
-    sm = _smoother_with_rates(t_mid, np.column_stack([w_wave, 0 * w_wave, 0 * w_wave]))
-    assert abs(sm._hull_rate(t)[0] - 0.087 * np.sin(2 * np.pi * t / 5.0)) < 5e-3 * 0.087
+    # a ship's motion passes whole: a 5 s roll of 5 deg/s amplitude, a 2 s and a 1 s pitch
+    # (missed by 0.4 %, 2.4 % and 9 % with the Hann mean of 0.38 s used before: a lever arm
+    # fitted to the rates came out that much too long)
+    for period, tol in ((5.0, 1e-4), (2.0, 1e-4), (1.0, 1e-3)):
+        for phase in (0.0, 0.7, 1.9):
+            w_wave = 0.087 * np.sin(2 * np.pi * t_mid / period + phase)
+            sm = _smoother_with_rates(t_mid, np.column_stack([w_wave, 0 * w_wave, 0 * w_wave]))
+            assert abs(sm._hull_rate(t)[0] - 0.087 * np.sin(2 * np.pi * t / period + phase)) < tol * 0.087, period
 
 
 def test_lever_arm_rate_rejects_mount_vibration():
-    """10-50 Hz vibration of the IMU mount does not move the antenna: at most 0.5 % of it passes
+    """10-50 Hz vibration of the IMU mount does not move the antenna: at most 0.05 % of it passes
     (the straight line through the last 0.2 s kept about half of it at 10 Hz)."""
     dt = 0.005
     t_mid = np.arange(400) * dt + dt / 2
@@ -51,7 +55,7 @@ def test_lever_arm_rate_rejects_mount_vibration():
             w = np.sin(2 * np.pi * f * t_mid + phase)
             sm = _smoother_with_rates(t_mid, np.column_stack([w, w, w]))
             worst = max(worst, float(np.max(np.abs(sm._hull_rate(1.0)))))
-    assert worst < 5e-3
+    assert worst < 5e-4
 
 
 def test_lever_arm_rate_averages_the_gyro_white_noise():
@@ -62,7 +66,7 @@ def test_lever_arm_rate_averages_the_gyro_white_noise():
         t_mid = np.arange(100) * dt + dt / 2
         sm = _smoother_with_rates(t_mid, sigma * rng.standard_normal((100, 3)))
         errs.append(sm._hull_rate(0.25))
-    assert np.std(errs) < 0.3 * sigma                            # Hann over 0.38 s: about 0.2 sigma
+    assert np.std(errs) < 0.3 * sigma                            # a 5 Hz low-pass: about 0.2 sigma
 
 
 def test_antenna_at_rest_on_the_rotating_earth_has_no_lever_arm_velocity():
