@@ -113,6 +113,7 @@ class GnssSmoother:
         # (C_nb, sigma tilt, sigma heading, its time): see set_initial_attitude
         self._initial_attitude: tuple[Array, float, float, float] | None = None
         self.life_states = 0                         # states since the latest (re)start: the warm-up counts these
+        self.att_sigma = math.pi                     # the attitude's largest 1-sigma now [rad] (gates: lever terms)
         self._smoother = self._new_smoother()
         self._lagged: SmootherEstimate | None = None
         self.last_error = ""
@@ -400,6 +401,7 @@ class GnssSmoother:
         c = self.cfg
         graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
         rot_sig = np.array([s_tilt, s_tilt, min(s_head, 3.0)])
+        self.att_sigma = float(np.max(rot_sig))
         # pose prior: rotation sigmas about body axes approximate nav axes for the tilt part (P6)
         sig_t = np.sqrt((sig_p * 3) ** 2 + float(np.max(self.lever_sigma)) ** 2)   # the IMU: antenna minus lever
         graph.add(gtsam.PriorFactorPose3(X(0), pose, gtsam.noiseModel.Diagonal.Sigmas(np.r_[rot_sig, sig_t])))
@@ -587,7 +589,10 @@ class GnssSmoother:
         z = self._to_n0(fix.lat, fix.lon, fix.h) - pred.velocity() * (ep.t - t_j)
         sig = self._pos_sigma(fix)
         innov = (z - (pred.pose().translation() + R @ self.lever)).tolist()
-        s2_pred = self._prediction_sigma_m(ep.t) ** 2 + float(np.max(self.lever_sigma)) ** 2
+        # the antenna is at R L: an attitude error moves it by att_sigma |L| (a heading still
+        # unknown without a heading sensor: the lever arm's whole swing)
+        s2_pred = self._prediction_sigma_m(ep.t) ** 2 + float(np.max(self.lever_sigma)) ** 2 \
+            + (self.att_sigma * float(np.linalg.norm(self.lever))) ** 2
         nis = _nis(innov, sig.tolist(), s2_pred)
         if nis > self.cfg.gate_sigma**2:
             self.counters["fixes_rejected"] += 1
@@ -619,7 +624,8 @@ class GnssSmoother:
         u_b = np.cross(w_b, self.lever)
         innov = (z - (pred_v + R @ u_b)).tolist()[:rows]
         s_pred = math.hypot(0.05 + 0.01 * max(0.0, ep.t - self.last_fix_t),
-                            float(np.linalg.norm(w_b)) * float(np.max(self.lever_sigma)))
+                            float(np.linalg.norm(w_b)) * float(np.max(self.lever_sigma)),
+                            self.att_sigma * float(np.linalg.norm(u_b)))    # R (w x L) with R uncertain
         nis = _nis(innov, sig, s_pred**2)
         if nis > c.gate_sigma**2:
             self.counters["velocities_rejected"] += 1
@@ -701,6 +707,8 @@ class GnssSmoother:
                 P = sm.marginalCovariance(X(j))                           # body frame, [rot, trans] (P6)
                 A = C_n_n0 @ R
                 cov_att, cov_pos = A @ P[:3, :3] @ A.T, A @ P[3:, 3:] @ A.T
+                if not lagged:
+                    self.att_sigma = math.sqrt(max(float(np.max(np.diag(cov_att))), 0.0))
                 if self.cfg.estimate_lever and not lagged:
                     self.lever_sigma = np.sqrt(np.diag(sm.marginalCovariance(L(j))))
             except (RuntimeError, IndexError):
