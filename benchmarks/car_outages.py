@@ -22,9 +22,14 @@ accelerometers with the aided attitude instead stays within 0.35 m/s over 30 s.
 Disabling the erection during the outage changes nothing. The dataset's README
 finds the accelerometers reading 5-7 % high against the GNSS accelerations (f_x 1.07,
 f_y 1.05): a scale error the smoother, which has biases but no scale factors,
-absorbs as tilt while aided, so the aided attitude is not a truth either. The open
-step is a scale-factor (and misalignment) state for a sensor without a factory
-calibration.
+absorbs as tilt while aided, so the aided attitude is not a truth either. That
+ratio is not a scale factor to correct, though: the same replay with dv_x / 1.07
+and dv_y / 1.05 coasted worse (largest errors 100.5, 80.7, 49.9 m against 76.6,
+77.0, 34.6 m), so online scale-factor states are not the missing piece here. What
+remains is the gyro: 1.47 deg/s of noise on y at 100 Hz with the engine running;
+what of it is broadband (not the engine's narrow-band vibration, which integrates
+to nothing) walks the pitch by tenths of a degree in 30 s, which alone is tens of
+metres of coasting.
 
 The dataset is not part of this repository; without it the benchmark says so and exits 2.
 Prints a table and writes ``benchmarks/results/car_outages.json``.
