@@ -25,11 +25,15 @@ f_y 1.05): a scale error the smoother, which has biases but no scale factors,
 absorbs as tilt while aided, so the aided attitude is not a truth either. That
 ratio is not a scale factor to correct, though: the same replay with dv_x / 1.07
 and dv_y / 1.05 coasted worse (largest errors 100.5, 80.7, 49.9 m against 76.6,
-77.0, 34.6 m), so online scale-factor states are not the missing piece here. What
-remains is the gyro: 1.47 deg/s of noise on y at 100 Hz with the engine running;
-what of it is broadband (not the engine's narrow-band vibration, which integrates
-to nothing) walks the pitch by tenths of a degree in 30 s, which alone is tens of
-metres of coasting.
+77.0, 34.6 m), so online scale-factor states are not the missing piece here. Nor is
+the gyro noise (1.47 deg/s on y at 100 Hz with the engine running): 84 % of it is
+narrow-band at 30-40 Hz and integrates to 0.04 deg over 5 s of the static start.
+What the coasting is sensitive to is the IMU's time against GNSS: the converted
+file carries the author's -0.125 s logging-delay correction; the same replays with
+the IMU times moved by +0.04, +0.10, +0.125 and +0.20 s gave medians of 55.6, 42.2,
+24.5 and 31.3 m (and -0.04 s: 84.1 m). A latency between the two that the smoother
+does not model is absorbed as tilt and bias in every acceleration, which is what
+then coasts badly; the open step is an IMU-to-GNSS time offset estimated online.
 
 The dataset is not part of this repository; without it the benchmark says so and exits 2.
 Prints a table and writes ``benchmarks/results/car_outages.json``.
