@@ -33,7 +33,14 @@ file carries the author's -0.125 s logging-delay correction; the same replays wi
 the IMU times moved by +0.04, +0.10, +0.125 and +0.20 s gave medians of 55.6, 42.2,
 24.5 and 31.3 m (and -0.04 s: 84.1 m). A latency between the two that the smoother
 does not model is absorbed as tilt and bias in every acceleration, which is what
-then coasts badly; the open step is an IMU-to-GNSS time offset estimated online.
+then coasts badly. Tried and not kept: the latency as a variable of the graph (per
+state, chained like the lever arm; the position factor ``- c d``, the velocity
+factor ``- a d`` with the antenna's velocity c and acceleration a). It found
+28 +- 2 ms and coasted to a median of 58.3 m (58.7, 58.3, 30.0), but on the data
+shifted by +0.125 s it found -33 ms instead of about -97 ms: on a car the latency
+trades with the along-track lever arm (both move the antenna along the velocity)
+and did not come out as a clean offset, and our simulator has no GNSS latency to
+check it against. Both are the next step for it.
 
 The dataset is not part of this repository; without it the benchmark says so and exits 2.
 Prints a table and writes ``benchmarks/results/car_outages.json``.
