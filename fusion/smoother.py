@@ -113,6 +113,7 @@ class GnssSmoother:
         # (C_nb, sigma tilt, sigma heading, its time): see set_initial_attitude
         self._initial_attitude: tuple[Array, float, float, float] | None = None
         self.life_states = 0                         # states since the latest (re)start: the warm-up counts these
+        self._t_life0 = math.nan                     # the first state's time since the latest (re)start
         self.att_sigma = math.pi                     # the attitude's largest 1-sigma now [rad] (gates: lever terms)
         self._smoother = self._new_smoother()
         self._lagged: SmootherEstimate | None = None
@@ -418,6 +419,7 @@ class GnssSmoother:
         self.k = 0
         self.t_state = self.t_imu if self.t_imu > -math.inf else ep.t
         self.times[0] = self.t_state
+        self._t_life0 = self.t_state                 # the lever prior's time (its random walk since)
         s0 = self.window.stamp(self.t_state)
         stamps = {X(0): s0, V(0): s0, B(0): s0}
         if c.estimate_lever:
@@ -713,6 +715,14 @@ class GnssSmoother:
                     self.lever_sigma = np.sqrt(np.diag(sm.marginalCovariance(L(j))))
             except (RuntimeError, IndexError):
                 pass
+        elif (self.cfg.estimate_lever and not lagged and self.lever_given
+              and self.t_state - self._t_life0 < self.cfg.lever_check_every_state_s):
+            # a configured arm's first minute: the prior-move test of _lever_counts wants the
+            # lever's sigma of this state, not of 25 states ago (the data's share grows fast)
+            try:
+                self.lever_sigma = np.sqrt(np.diag(sm.marginalCovariance(L(j))))
+            except (RuntimeError, IndexError):
+                pass
         if cov_att is None:
             cov_att, cov_pos = self._cov_cache.get(lagged, (None, None))     # slowly varying: last computed
         else:
@@ -728,13 +738,30 @@ class GnssSmoother:
 
     def _lever_counts(self) -> dict[str, float]:
         """For the integrity monitor: whether the lever arm is known, and whether a configured one
-        disagrees with the estimate (beyond ``lever_disagreement_sigma`` and ``_min_m`` on an axis)."""
+        disagrees with the data. Two tests, either is enough:
+
+        * the estimate against the configuration, in the estimate's sigma (beyond
+          ``lever_disagreement_sigma`` and ``lever_disagreement_min_m`` on an axis): sure, but
+          late, because a configured arm's prior is tight (5 cm) and holds the estimate;
+        * how far the data have moved the estimate from its prior, in the sigma of that move:
+          with prior variance P0 and posterior P, the move of a right prior has variance
+          P0 - P, small while the data have added little, so a wrong arm shows in the first
+          seconds of roll (2 m: in about 10 s, not 90). It never flags an arm less than
+          ``lever_disagreement_sigma`` prior sigmas (20 cm) off, however long it runs.
+        """
         c = self.cfg
         if not c.estimate_lever:
             return {"lever_known": 1.0, "lever_disagrees": 0.0}
         d = np.abs(self.lever - self.lever_configured)
         disagrees = self.lever_given and bool(np.any((d > c.lever_disagreement_sigma * self.lever_sigma)
                                                      & (d > c.lever_disagreement_min_m)))
+        if self.lever_given and not disagrees and math.isfinite(self._t_life0):
+            mean, sig = self._lever_prior
+            p0 = sig**2 + c.lever_rw_m_sqrt_s**2 * max(self.t_state - self._t_life0, 0.0)
+            moved = np.abs(self.lever - mean)
+            disagrees = bool(np.any((moved > c.lever_disagreement_sigma * np.sqrt(np.maximum(p0 - self.lever_sigma**2,
+                                                                                               0.0)))
+                                    & (moved > c.lever_move_min_m)))
         known = self.lever_given or float(np.max(self.lever_sigma)) < c.lever_known_sigma_m
         return {"lever_known": float(known), "lever_disagrees": float(disagrees),
                 "lever_x": float(self.lever[0]), "lever_y": float(self.lever[1]), "lever_z": float(self.lever[2]),
