@@ -115,6 +115,7 @@ class GnssSmoother:
         self.life_states = 0                         # states since the latest (re)start: the warm-up counts these
         self._t_life0 = math.nan                     # the first state's time since the latest (re)start
         self.att_sigma = math.pi                     # the attitude's largest 1-sigma now [rad] (gates: lever terms)
+        self.vel_sigma = cfg.prior_velocity_mps      # the velocity's largest 1-sigma now [m/s] (velocity gate)
         self._smoother = self._new_smoother()
         self._lagged: SmootherEstimate | None = None
         self.last_error = ""
@@ -403,6 +404,7 @@ class GnssSmoother:
         graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
         rot_sig = np.array([s_tilt, s_tilt, min(s_head, 3.0)])
         self.att_sigma = float(np.max(rot_sig))
+        self.vel_sigma = c.prior_velocity_mps
         # pose prior: rotation sigmas about body axes approximate nav axes for the tilt part (P6)
         sig_t = np.sqrt((sig_p * 3) ** 2 + float(np.max(self.lever_sigma)) ** 2)   # the IMU: antenna minus lever
         graph.add(gtsam.PriorFactorPose3(X(0), pose, gtsam.noiseModel.Diagonal.Sigmas(np.r_[rot_sig, sig_t])))
@@ -625,7 +627,10 @@ class GnssSmoother:
                for s in np.asarray(v.sigma, dtype=float).tolist()[:rows]]
         u_b = np.cross(w_b, self.lever)
         innov = (z - (pred_v + R @ u_b)).tolist()[:rows]
-        s_pred = math.hypot(0.05 + 0.01 * max(0.0, ep.t - self.last_fix_t),
+        # the prediction's own uncertainty: a young smoother that has only fixes so far may
+        # know its velocity to 1 m/s (DP, Hs 3, a 40 m mast: every velocity was rejected for
+        # 15 s by a gate of 5 cm/s, each within one sigma of the smoother's own marginal)
+        s_pred = math.hypot(0.05 + 0.01 * max(0.0, ep.t - self.last_fix_t), self.vel_sigma,
                             float(np.linalg.norm(w_b)) * float(np.max(self.lever_sigma)),
                             self.att_sigma * float(np.linalg.norm(u_b)))    # R (w x L) with R uncertain
         nis = _nis(innov, sig, s_pred**2)
@@ -711,6 +716,7 @@ class GnssSmoother:
                 cov_att, cov_pos = A @ P[:3, :3] @ A.T, A @ P[3:, 3:] @ A.T
                 if not lagged:
                     self.att_sigma = math.sqrt(max(float(np.max(np.diag(cov_att))), 0.0))
+                    self.vel_sigma = math.sqrt(max(float(np.max(np.diag(sm.marginalCovariance(V(j))))), 0.0))
                 if self.cfg.estimate_lever and not lagged:
                     self.lever_sigma = np.sqrt(np.diag(sm.marginalCovariance(L(j))))
             except (RuntimeError, IndexError):
