@@ -103,3 +103,12 @@ def test_fast_craft_with_a_40_m_mast_converges_without_restarts():
     assert r["velocities_accepted"] > 0.95 and r["fixes_accepted"] > 0.99
     assert r["roll_rms_deg"] < 0.05 and r["pitch_rms_deg"] < 0.05
     assert r["time_to_nominal_s"] < 30.0 and r["hmi_epochs"] == 0
+
+
+def test_a_young_smoother_gates_velocities_with_its_own_velocity_sigma():
+    """DP in Hs 3 m, a 40 m mast, 0.1 deg of mount vibration at 36 Hz: the smoother, with fixes
+    only in its first seconds, knew its velocity to 0.8-1.0 m/s, and a gate of 5 cm/s for the
+    prediction rejected every velocity for 15 s (DEGRADED until 57 s)."""
+    r = score(Case("dp 40 m vib", "dp3", vibration_deg=0.1, lever_m=40.0), seed=6, duration_s=80.0)
+    assert r["velocities_accepted"] > 0.95 and r["smoother_restarts"] == 0
+    assert r["time_to_nominal_s"] < 30.0 and r["hmi_epochs"] == 0
