@@ -319,9 +319,13 @@ class GnssAiding:
     # smoother's answers come when they come): (settle() call number, batch, the due batch
     # whose wait returned it, or -1 for the late path). Live: journal is a list, taken by
     # the recorder; replay: script maps settle() call numbers to their (batch, via).
+    # A watchdog restart is journalled too, as (call, RESTARTED, why): the replay restarts its
+    # smoother at the same call (a smoother process that died, or one that stopped answering).
     _settles = 0
     journal: list[tuple[int, int, int]] | None = None
     script: dict[int, list[tuple[int, int]]] | None = None
+    RESTARTED = -2
+    DIED, STUCK = 0, 1
 
     def __init__(self, link: InlineSmoother | ProcessSmoother, mru: Mru, nav: PositionTracker) -> None:
         self.link = link
@@ -476,11 +480,16 @@ class GnssAiding:
 
         The smoother runs inline (its answers exist at once) and the live run's journal says
         which batch's answer was applied by which wait; the watchdog is the live run's, so it
-        is not run again (a live restart is not in the recording)."""
+        is not run again: its restarts are in the journal, and done here at the same call."""
         assert self.script is not None
+        entries = self.script.pop(self._settles, [])
+        for seq, why in entries:
+            if seq == self.RESTARTED:
+                self._restart_smoother("as recorded: " + ("smoother process died" if why == self.DIED
+                                                          else "smoother stuck"), why)
+        entries = [(seq, via) for seq, via in entries if seq != self.RESTARTED]
         if self._ready:
             self._send()
-        entries = self.script.pop(self._settles, [])
         while self._due:
             seq, t_sent = self._due.pop(0)
             got = [e for s, via in entries if via == seq for e in self.link.take(s)]
@@ -508,13 +517,21 @@ class GnssAiding:
             # or one that rejects everything): a new one, as for a dead one
             why = f"no estimate for {mon.t_fix - t0:.0f} s while fixes arrive"
             log.error("smoother stuck (%s); starting a new one", why)
-            self.counters["smoother_stuck_restarts"] = self.counters.get("smoother_stuck_restarts", 0) + 1
+            kind = self.STUCK
         elif getattr(self.link, "alive", True):
             return
         else:
             code = getattr(getattr(self.link, "proc", None), "exitcode", None)
             why = f"smoother process died (exit code {code})"
             log.error("%s; starting a new one", why)
+            kind = self.DIED
+        if self.journal is not None:
+            self.journal.append((self._settles, self.RESTARTED, kind))
+        self._restart_smoother(why, kind)
+
+    def _restart_smoother(self, why: str, kind: int) -> None:
+        if kind == self.STUCK:
+            self.counters["smoother_stuck_restarts"] = self.counters.get("smoother_stuck_restarts", 0) + 1
         self.link.restart()
         self.integrity.restarted(self._t_posted, why, new_smoother=True)
         self._t_stuck_from = self._t_posted

@@ -27,7 +27,9 @@ same floating-point times as the live run):
   (``result_wait_ms`` 0: the loop never waits for it), so the sample an answer lands
   at depends on the machine; a replay runs the smoother inline and applies each answer
   at the recorded call (:meth:`GnssAiding._settle_as_recorded`), which makes the
-  replayed solution the live one byte for byte with the default settings. Written
+  replayed solution the live one byte for byte with the default settings. A
+  watchdog restart of the smoother (its process died, or it stopped answering) is
+  the triple ``(call, -2, 0 died / 1 stuck)``: the replay restarts at that call. Written
   after the step they belong to, so the replay reads one tick ahead.
 
 Assumptions: the writer thread flushes (and fsyncs) at least every

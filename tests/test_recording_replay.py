@@ -6,6 +6,7 @@ import dataclasses
 import io
 import math
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -39,10 +40,15 @@ def live_config(tmp: Path, imu_path: str, udp_port: int) -> config.Config:
 
 @pytest.fixture(scope="module")
 def live(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("live")
+    return _live_run(tmp_path_factory.mktemp("live"))
+
+
+def _live_run(tmp: Path, meanwhile=None, sensor_s: float = 16.0):
+    """``sensor_s`` of the simulator sent at 4x to a daemon on a pty and a UDP port;
+    ``meanwhile(daemon)`` runs in a thread of its own while it lasts."""
     master, slave, path = serial_pair()
     udp_port = free_udp_port()
-    sensor_s, speedup = 16.0, 4.0
+    speedup = 4.0
     # no wall-clock lifetime: the daemon runs until the emitter has sent everything and the daemon
     # has read it and seen the IMU fall silent (on a loaded machine a fixed 5.5 s ended the daemon
     # before the sender, whose write to the full pty then blocked forever)
@@ -53,6 +59,9 @@ def live(tmp_path_factory):
     thread.start()
     time.sleep(0.5)                       # the readers open the pty and bind the UDP port
     os.close(slave)
+    side = threading.Thread(target=meanwhile, args=(daemon,), daemon=True) if meanwhile else None
+    if side is not None:
+        side.start()
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     emitter = SimulatorEmitter(fd_writer(master), lambda b: tx.sendto(b, ("127.0.0.1", udp_port)), speedup=speedup)
     emitter.run(duration_s=sensor_s)
@@ -62,6 +71,8 @@ def live(tmp_path_factory):
         time.sleep(0.05)
     stop.set()
     thread.join(timeout=60)
+    if side is not None:
+        side.join(timeout=60)
     os.close(master)
     tx.close()
     return tmp, daemon, emitter
@@ -88,6 +99,31 @@ def test_replay_of_the_recording_is_bit_identical(live, tmp_path: Path) -> None:
     assert daemon.snapshot.health == "INVALID"         # the health states run on the host clock: the
     assert daemon.states.imu.state == "INVALID"        # emitter stopped before the daemon
     assert report.health["imu"]["frames"] == daemon.health["inputs"]["imu"]["frames"]
+
+
+def test_a_live_smoother_restart_replays_at_the_same_call(tmp_path: Path) -> None:
+    """The smoother process killed in the middle of a live run: the watchdog starts a new one,
+    and the recording says at which call, so the replay restarts its inline smoother there
+    (before, a live restart was not in the recording and the replay went its own way)."""
+    killed = []
+
+    def kill_the_smoother(daemon) -> None:
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline:
+            gnss = daemon._proc.gnss if daemon._proc is not None else None
+            if gnss is not None and gnss.counters["smoother_feedback"] > 10:
+                os.kill(gnss.link.proc.pid, signal.SIGKILL)
+                killed.append(gnss)
+                return
+            time.sleep(0.02)
+
+    tmp, daemon, _ = _live_run(tmp_path / "live", kill_the_smoother, sensor_s=30.0)   # restarted, warm again
+    assert killed and killed[0].counters["smoother_restarts"] == 1
+    assert killed[0].counters["smoother_feedback"] > 20          # the new smoother fed back too
+    logs = tmp / "logs"
+    replayed = tmp_path / "replayed.csv"
+    replay_recording(next(logs.glob("recording-*")), replayed)
+    assert next(logs.glob("solution-*Z.csv")).read_bytes() == replayed.read_bytes()
 
 
 def test_live_health_counts_every_frame_and_sentence(live) -> None:
