@@ -106,11 +106,13 @@ def test_a_configured_lever_arm_2_m_wrong_is_flagged_within_seconds():
     """The installer's lever arm 2 m off (mostly vertical): the estimate, held by its tight prior,
     crossed 4 sigma of the configuration only at 93 s, and the solution was NOMINAL with 0.16 deg
     of roll error meanwhile. How far the data have moved it from its prior shows it at 23 s."""
-    scn, lever = scenario_of(Case("wrong", lever_config="wrong"), 20, 40.0)
-    s = simulate_and_solve(scn, lever, 40.0)["solution"]
-    health = {round(t, 1): h for t, h in zip(s.t.tolist(), s.health)}
-    assert health[18.0] == "NOMINAL"
-    assert all(health[round(t, 1)] == "DEGRADED" for t in np.arange(25.0, 40.0, 0.5))
+    def health_of(lever_config: str) -> dict:
+        scn, lever = scenario_of(Case(lever_config, lever_config=lever_config), 20, 40.0)
+        s = simulate_and_solve(scn, lever, 40.0)["solution"]
+        return {round(t, 1): h for t, h in zip(s.t.tolist(), s.health)}
+    right, wrong = health_of("configured"), health_of("wrong")
+    assert all(right[round(t, 1)] == "NOMINAL" for t in np.arange(25.0, 40.0, 0.5))
+    assert all(wrong[round(t, 1)] == "DEGRADED" for t in np.arange(25.0, 40.0, 0.5))
 
 
 def test_a_clean_transit_with_dual_antenna_heading_is_nominal_within_30_s():
