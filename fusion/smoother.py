@@ -629,8 +629,11 @@ class GnssSmoother:
         innov = (z - (pred_v + R @ u_b)).tolist()[:rows]
         # the prediction's own uncertainty: a young smoother that has only fixes so far may
         # know its velocity to 1 m/s (DP, Hs 3, a 40 m mast: every velocity was rejected for
-        # 15 s by a gate of 5 cm/s, each within one sigma of the smoother's own marginal)
-        s_pred = math.hypot(0.05 + 0.01 * max(0.0, ep.t - self.last_fix_t), self.vel_sigma,
+        # 15 s by a gate of 5 cm/s, each within one sigma of the smoother's own marginal).
+        # Only in its first minute: back from a GNSS outage the coasted sigma let in the first
+        # velocities at once and stepped the output (0.14 m) and the car's coasting (35 m)
+        young = self.t_state - self._t_life0 < self.cfg.lever_check_every_state_s     # its first minute
+        s_pred = math.hypot(0.05 + 0.01 * max(0.0, ep.t - self.last_fix_t), self.vel_sigma if young else 0.0,
                             float(np.linalg.norm(w_b)) * float(np.max(self.lever_sigma)),
                             self.att_sigma * float(np.linalg.norm(u_b)))    # R (w x L) with R uncertain
         nis = _nis(innov, sig, s_pred**2)
