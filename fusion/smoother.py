@@ -632,8 +632,7 @@ class GnssSmoother:
         # 15 s by a gate of 5 cm/s, each within one sigma of the smoother's own marginal).
         # Only in its first minute: back from a GNSS outage the coasted sigma let in the first
         # velocities at once and stepped the output (0.14 m) and the car's coasting (35 m)
-        young = self.t_state - self._t_life0 < self.cfg.lever_check_every_state_s     # its first minute
-        s_pred = math.hypot(0.05 + 0.01 * max(0.0, ep.t - self.last_fix_t), self.vel_sigma if young else 0.0,
+        s_pred = math.hypot(0.05 + 0.01 * max(0.0, ep.t - self.last_fix_t), self.vel_sigma if self.young else 0.0,
                             float(np.linalg.norm(w_b)) * float(np.max(self.lever_sigma)),
                             self.att_sigma * float(np.linalg.norm(u_b)))    # R (w x L) with R uncertain
         nis = _nis(innov, sig, s_pred**2)
@@ -719,13 +718,13 @@ class GnssSmoother:
                 cov_att, cov_pos = A @ P[:3, :3] @ A.T, A @ P[3:, 3:] @ A.T
                 if not lagged:
                     self.att_sigma = math.sqrt(max(float(np.max(np.diag(cov_att))), 0.0))
+                if not lagged and self.young:                              # the velocity gate's (only then)
                     self.vel_sigma = math.sqrt(max(float(np.max(np.diag(sm.marginalCovariance(V(j))))), 0.0))
                 if self.cfg.estimate_lever and not lagged:
                     self.lever_sigma = np.sqrt(np.diag(sm.marginalCovariance(L(j))))
             except (RuntimeError, IndexError):
                 pass
-        elif (self.cfg.estimate_lever and not lagged and self.lever_given
-              and self.t_state - self._t_life0 < self.cfg.lever_check_every_state_s):
+        elif self.cfg.estimate_lever and not lagged and self.lever_given and self.young:
             # a configured arm's first minute: the prior-move test of _lever_counts wants the
             # lever's sigma of this state, not of 25 states ago (the data's share grows fast)
             try:
@@ -739,7 +738,7 @@ class GnssSmoother:
         return SmootherEstimate(t=self.times[j], lat=lat, lon=lon, h=h, C_nb=C_n_n0 @ R, vel_n=C_n_n0 @ vel,
                                 accel_bias_b=np.array(bias.accelerometer()), gyro_bias_b=np.array(bias.gyroscope()),
                                 cov_att_n=cov_att, cov_pos_n=cov_pos, lagged=lagged, healthy=self.healthy,
-                                warm=self.life_states >= self.cfg.warmup_states,
+                                warm=self.warm,
                                 gnss_age_s=max(0.0, self.times[j] - self.last_fix_t),
                                 counts=None if lagged else {**self.counters, **self._lever_counts(),
                                                             "last_restart": self.last_restart},
@@ -779,7 +778,17 @@ class GnssSmoother:
     @property
     def healthy(self) -> bool:
         """Past the warm-up and not rejecting the current fixes."""
-        return self.life_states >= self.cfg.warmup_states and self.rejected_in_row == 0
+        return self.warm and self.rejected_in_row == 0
+
+    @property
+    def warm(self) -> bool:
+        """Past the warm-up (``warmup_states``) since the latest (re)start."""
+        return self.life_states >= self.cfg.warmup_states
+
+    @property
+    def young(self) -> bool:
+        """Within ``young_s`` of the latest (re)start's first state."""
+        return self.t_state - self._t_life0 < self.cfg.young_s
 
     def _lagged_estimate(self) -> SmootherEstimate | None:
         """The oldest state still in the window: smoothed over the whole lag (delayed output)."""

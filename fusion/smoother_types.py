@@ -62,8 +62,9 @@ class SmootherConfig:
     lever_disagreement_min_m: float = 0.15            # and this far, the configuration is wrong
     lever_move_min_m: float = 0.01                    # or moved this far from its prior, beyond that many
                                                       # sigma of the move (GnssSmoother._lever_counts)
-    lever_check_every_state_s: float = 60.0           # for the move test, the lever's sigma at every state
-                                                      # this long after a (re)start (then every covariance_every)
+    young_s: float = 60.0                             # a smoother this young since its (re)start: the lever's
+                                                      # sigma at every state (move test), its velocity sigma in
+                                                      # the velocity gate (GnssSmoother.young)
     lever_known_sigma_m: float = 1.0                  # an unconfigured lever arm is known below this 1-sigma
     max_rejected_fixes: int = 10                      # in a row: the estimate has diverged, restart from GNSS
     warmup_states: int = 25
