@@ -17,6 +17,12 @@ against the stated accuracy:
   own sigma). About 0.3-1 when the models hold; a 2 m wrong lever arm shows in the
   velocities (``w x dL``: 5 deg/s of roll on 2 m is 0.17 m/s against 0.03 m/s). Above
   ``max_nis`` (4: innovations twice their stated sigma): DEGRADED.
+* **evidence**: the window must hold ``min_dof`` degrees of freedom of accepted fixes and
+  velocities before anything is vouched for. A smoother's first warm estimate rests on a
+  few seconds of data whose errors are not white (the position error wanders over tens of
+  seconds, the waves' accelerations are narrow-band), so its stated covariance is then at
+  its least trustworthy, and an empty window argues for nothing: ALIGNING (DEGRADED
+  after a restart) until the innovations have been seen.
 * **liveness**: fixes arriving and no estimate for ``stale_s``: the smoother is stuck
   (the caller also restarts it, :class:`seapath.gnss_aiding.GnssAiding`).
 * **restarts**: for ``restart_hold_s`` after the smoother restarted (divergence, an IMU
@@ -24,7 +30,8 @@ against the stated accuracy:
 * **the antenna lever arm** (estimated online by the smoother): a configured one that
   disagrees with the estimate by more than a few sigma is wrong (DEGRADED until the
   configuration is mended, the estimate in the reason); one not configured is DEGRADED
-  until the estimate's sigma is small.
+  until the estimate's sigma is small. How far the data moved the estimate from its prior
+  (``lever_moved``, early) counts only while the heading is observable.
 * **heading observability without a heading sensor**: GNSS position and velocity make
   heading observable only through horizontal acceleration, i.e. a change of the velocity
   vector (a turn, a speed change). Without accepted heading measurements in the window,
@@ -189,7 +196,9 @@ class IntegrityMonitor:
             return DEGRADED, f"re-converging ({t - self._t_restart:.0f} of {c.restart_hold_s:.0f} s) after: " \
                              f"{self._restart_why}"
         last = self._last
-        if last.get("lever_disagrees", 0.0):
+        # the move test (lever_moved) holds only with the heading observable; without, the heading's
+        # own verdict below speaks for the solution
+        if last.get("lever_disagrees", 0.0) or (last.get("lever_moved", 0.0) and self.heading_observable):
             return DEGRADED, f"the configured antenna lever arm disagrees with the data: estimated " \
                              f"({last['lever_x']:.2f}, {last['lever_y']:.2f}, {last['lever_z']:.2f}) m " \
                              f"+- {last['lever_sigma']:.2f} m"
@@ -197,6 +206,10 @@ class IntegrityMonitor:
             return DEGRADED, f"antenna lever arm not configured: being estimated (1-sigma " \
                              f"{last.get('lever_sigma', math.inf):.2f} m)"
         d = self._window
+        seen = d.get("dof_fixes", 0.0) + d.get("dof_velocities", 0.0)
+        if seen < c.min_dof:
+            why = f"checking the smoother's consistency ({seen:.0f} of {c.min_dof} degrees of freedom)"
+            return (ALIGNING, why) if not math.isfinite(self._t_restart) else (DEGRADED, why)
         if d:
             for kind, label in KINDS:
                 n, rej = d.get(kind, 0.0), d.get(f"{kind}_rejected", 0.0)

@@ -755,23 +755,26 @@ class GnssSmoother:
           with prior variance P0 and posterior P, the move of a right prior has variance
           P0 - P, small while the data have added little, so a wrong arm shows in the first
           seconds of roll (2 m: in about 10 s, not 90). It never flags an arm less than
-          ``lever_disagreement_sigma`` prior sigmas (20 cm) off, however long it runs.
+          ``lever_disagreement_sigma`` prior sigmas (20 cm) off, however long it runs. Its linear
+          sigma holds only while the heading is observable: with the heading unknown (no heading
+          sensor, DP) the fixes' antenna offset turns with the heading error and a right arm moves
+          too, so it is counted apart (``lever_moved``) and the integrity monitor weighs it.
         """
         c = self.cfg
         if not c.estimate_lever:
-            return {"lever_known": 1.0, "lever_disagrees": 0.0}
+            return {"lever_known": 1.0, "lever_disagrees": 0.0, "lever_moved": 0.0}
         d = np.abs(self.lever - self.lever_configured)
         disagrees = self.lever_given and bool(np.any((d > c.lever_disagreement_sigma * self.lever_sigma)
                                                      & (d > c.lever_disagreement_min_m)))
-        if self.lever_given and not disagrees and math.isfinite(self._t_life0):
+        moved = False
+        if self.lever_given and math.isfinite(self._t_life0):
             mean, sig = self._lever_prior
             p0 = sig**2 + c.lever_rw_m_sqrt_s**2 * max(self.t_state - self._t_life0, 0.0)
-            moved = np.abs(self.lever - mean)
-            disagrees = bool(np.any((moved > c.lever_disagreement_sigma * np.sqrt(np.maximum(p0 - self.lever_sigma**2,
-                                                                                               0.0)))
-                                    & (moved > c.lever_move_min_m)))
+            move = np.abs(self.lever - mean)
+            moved = bool(np.any((move > c.lever_disagreement_sigma * np.sqrt(np.maximum(p0 - self.lever_sigma**2, 0.0)))
+                                & (move > c.lever_move_min_m)))
         known = self.lever_given or float(np.max(self.lever_sigma)) < c.lever_known_sigma_m
-        return {"lever_known": float(known), "lever_disagrees": float(disagrees),
+        return {"lever_known": float(known), "lever_disagrees": float(disagrees), "lever_moved": float(moved),
                 "lever_x": float(self.lever[0]), "lever_y": float(self.lever[1]), "lever_z": float(self.lever[2]),
                 "lever_sigma": float(np.max(self.lever_sigma))}
 

@@ -31,6 +31,29 @@ def test_consistent_smoother_is_nominal_after_its_warm_up():
     assert _run(mon, 60, _counts) == (NOMINAL, "consistent")
 
 
+def test_no_nominal_before_the_window_holds_innovations():
+    """The first warm estimate rests on a few seconds of data: its covariance is at its least
+    trustworthy (seed 11 in DP: roll 0.17 deg off against 3 sigma of 0.169 deg for 1.6 s). An
+    empty window argues for nothing, so the monitor waits until it has seen the innovations."""
+    mon = IntegrityMonitor()
+    state, why = _run(mon, 10.4, _counts)           # warm from 5 s; counted from 10 s (settle_s)
+    assert state == ALIGNING and "checking the smoother's consistency" in why
+    for i in range(52, 65):                          # 2.6 s more: 13 fixes and velocities, 78 dof
+        mon.on_fix(0.2 * i)
+        mon.on_estimate(0.2 * i, _counts(i + 1), warm=True, heading_sigma_rad=math.radians(0.05), vel_n=(10.0, 0.0))
+    assert mon.evaluate(0.2 * 64) == (NOMINAL, "consistent")
+
+
+def test_a_lever_arm_moved_from_its_prior_counts_only_with_the_heading_observable():
+    """The move test's sigma is linear in the heading: DP without a heading sensor moves a right arm."""
+    moved = lambda headings: lambda k: {**_counts(k, headings=headings), "lever_moved": 1.0,  # noqa: E731
+                                         "lever_x": -8.0, "lever_y": 1.5, "lever_z": -12.3, "lever_sigma": 0.05}
+    state, why = _run(IntegrityMonitor(), 60, moved(False))
+    assert state == DEGRADED and "heading not observable" in why
+    state, why = _run(IntegrityMonitor(), 60, moved(True))
+    assert state == DEGRADED and "lever arm disagrees" in why
+
+
 def test_rejected_velocities_degrade_the_solution():
     mon = IntegrityMonitor()
     _run(mon, 60, _counts)
