@@ -66,6 +66,21 @@ def run_scenario(scenario: Scenario | str, duration_s: float, aiding: set[str], 
                np.concatenate(biases) if biases else np.zeros((0, 3)))
 
 
+def roll_pitch_sigma(sigma_att: np.ndarray, heading: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """1-sigma of roll and pitch [rad] from the solution's N, E tilt sigmas, at the true heading."""
+    sN, sE = sigma_att[:, 0], sigma_att[:, 1]
+    c, sn = np.cos(heading), np.sin(heading)
+    return np.sqrt((c * sN) ** 2 + (sn * sE) ** 2), np.sqrt((sn * sN) ** 2 + (c * sE) ** 2)
+
+
+def tilt_misleads(e_roll: np.ndarray, e_pitch: np.ndarray, s_roll: np.ndarray, s_pitch: np.ndarray) -> np.ndarray:
+    """Where roll or pitch is off by more than max(0.1 deg, 3 sigma): hazardously misleading if the
+    solution says NOMINAL there (issue: integrity). A NaN error (no value output) is not."""
+    lim = math.radians(0.1)
+    bad = (np.abs(e_roll) > np.maximum(lim, 3 * s_roll)) | (np.abs(e_pitch) > np.maximum(lim, 3 * s_pitch))
+    return bad & np.isfinite(e_roll) & np.isfinite(e_pitch)
+
+
 def rms(x: np.ndarray) -> float:
     x = x[np.isfinite(x)]
     return float(np.sqrt(np.mean(x**2))) if x.size else math.nan

@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import installation_config
+from benchmarks.common import installation_config, roll_pitch_sigma, tilt_misleads
 from seapath import health
 from seapath.fusion import rotation
 from seapath.io.nmea_in import NmeaDecoder, NmeaGnssAssembler
@@ -245,18 +245,14 @@ def score(case: Case, seed: int, duration_s: float) -> dict:
     dn = (s.lat - tr.lat) * R_EARTH
     de = (s.lon - tr.lon) * R_EARTH * np.cos(tr.lat)
     e_pos = np.hypot(dn, de)
-    sN, sE, sD = s.sigma_att[:, 0], s.sigma_att[:, 1], s.sigma_att[:, 2]
-    c, sn = np.cos(heading), np.sin(heading)
-    s_roll = np.sqrt((c * sN) ** 2 + (sn * sE) ** 2)
-    s_pitch = np.sqrt((sn * sN) ** 2 + (c * sE) ** 2)
+    sD = s.sigma_att[:, 2]
+    s_roll, s_pitch = roll_pitch_sigma(s.sigma_att, heading)
     s_pos = s.sigma_h
     nominal = np.array([h == "NOMINAL" for h in s.health])
-    deg = math.radians
-    bad_rp = (np.abs(e_roll) > np.maximum(deg(0.1), 3 * s_roll)) | (np.abs(e_pitch) > np.maximum(deg(0.1), 3 * s_pitch))
-    bad_h = np.abs(e_head) > np.maximum(deg(1.0), 3 * sD)
+    bad_rp = tilt_misleads(e_roll, e_pitch, s_roll, s_pitch)
+    bad_h = np.abs(e_head) > np.maximum(math.radians(1.0), 3 * sD)
     bad_p = e_pos > np.maximum(3.0, 3 * np.where(np.isfinite(s_pos), s_pos, 0.0))
     # a NaN error (no value output) is not misleading; a NaN sigma with a value is judged on the fixed limit
-    bad_rp &= np.isfinite(e_roll) & np.isfinite(e_pitch)
     bad_h &= np.isfinite(e_head)
     bad_p &= np.isfinite(e_pos)
     hmi = nominal & (bad_rp | bad_h | bad_p)

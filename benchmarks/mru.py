@@ -5,9 +5,11 @@ the same Processor as ``seapath run``, aided only by a heading device and the
 speed log, and scores roll, pitch and heading against truth after the first
 ``--settle`` seconds. Prints a table and writes ``benchmarks/results/mru.json``.
 
-Each case also records the heading maximum, the heave error where the heave
-filter has settled and, where the case has a position, the horizontal error
-(RMS and max), so that ``python -m benchmarks`` can tabulate them.
+Each case also records the misleading epochs (the core NOMINAL with roll or pitch off by
+more than max(0.1 deg, 3 sigma), summed over the seeds), the RMS of error/sigma for roll
+and pitch (its range over the seeds; the issue asks 0.5-2), the heading maximum, the
+heave error where the heave filter has settled and, where the case has a position, the
+horizontal error (RMS and max), so that ``python -m benchmarks`` can tabulate them.
 
     python -m benchmarks.mru [--seeds 3] [--duration 600] [--settle 120]
 """
@@ -22,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import Run, maxabs, rms, run_scenario
+from benchmarks.common import Run, maxabs, rms, roll_pitch_sigma, run_scenario, tilt_misleads
 from seapath.fusion.mru import Mru, MruConfig
 from seapath.sim.scenarios import override
 from seapath.sim.simulator import LiveSimulator
@@ -58,6 +60,17 @@ def extra_errors(run: Run, m: np.ndarray) -> dict:
             "horizontal_rms_m": rms(dp), "horizontal_max_m": maxabs(dp)}
 
 
+def consistency(run: Run, m: np.ndarray) -> dict:
+    """Does the core know its accuracy? Misleading epochs (the core NOMINAL with roll or pitch off
+    by more than max(0.1 deg, 3 sigma)) over the whole run, and the RMS of error/sigma after ``m``."""
+    s, tr = run.solution, run.truth
+    e_roll, e_pitch = s.roll - tr.euler[:, 0], s.pitch - tr.euler[:, 1]
+    s_roll, s_pitch = roll_pitch_sigma(s.sigma_att, tr.euler[:, 2])
+    nominal = np.asarray(s.status) == "NOMINAL"
+    return {"misleading_epochs": int((nominal & tilt_misleads(e_roll, e_pitch, s_roll, s_pitch)).sum()),
+            "err_sigma_roll": rms(e_roll[m] / s_roll[m]), "err_sigma_pitch": rms(e_pitch[m] / s_pitch[m])}
+
+
 def accuracy(seeds: int, duration: float, settle: float) -> list[dict]:
     rows = []
     for name, scn, aiding, target in CASES:
@@ -71,8 +84,11 @@ def accuracy(seeds: int, duration: float, settle: float) -> list[dict]:
                 "heading_rms": rms(e["heading"][m]), "roll_max": maxabs(e["roll"][m]),
                 "pitch_max": maxabs(e["pitch"][m]), "alignment_s": r.processor.mru.alignment_time_s,
                 "us_per_sample": r.wall_s / r.solution.t.size * 1e6, "samples": int(r.solution.t.size),
-                **extra_errors(r, m)})
+                **extra_errors(r, m), **consistency(r, m)})
         worst = {k: _worst(s[k] for s in per_seed) for k in per_seed[0] if k.endswith(("_rms", "_max", "_m"))}
+        worst["misleading_epochs"] = sum(s["misleading_epochs"] for s in per_seed)
+        for k in ("err_sigma_roll", "err_sigma_pitch"):
+            worst[k + "_range"] = [min(s[k] for s in per_seed), max(s[k] for s in per_seed)]
         rows.append({"case": name, "scenario": scn, "aiding": sorted(aiding), "target_rms_deg": target,
                      "worst_over_seeds": worst, "seeds": per_seed,
                      "pass": None if target is None else bool(max(worst["roll_rms"], worst["pitch_rms"]) <= target)})
@@ -130,14 +146,16 @@ def main() -> None:
     print(f"MRU benchmark, no GNSS: {a.seeds} seeds x {a.duration:.0f} s, errors after {a.settle:.0f} s "
           "(worst seed), degrees")
     print(f"{'case':34s} {'roll RMS':>9s} {'pitch RMS':>9s} {'hdg RMS':>8s} {'roll max':>9s} {'pitch max':>9s}"
-          f" {'align s':>8s} {'target':>7s} {'pass':>5s}")
+          f" {'align s':>8s} {'target':>7s} {'pass':>5s} {'mislead':>7s} {'err/sigma r, p':>15s}")
     for r in rows:
         w = r["worst_over_seeds"]
         al = max((s["alignment_s"] or math.inf) for s in r["seeds"])
         tgt = "-" if r["target_rms_deg"] is None else f"{r['target_rms_deg']:.2f}"
         ok = "-" if r["pass"] is None else ("yes" if r["pass"] else "NO")
         print(f"{r['case']:34s} {w['roll_rms']:9.3f} {w['pitch_rms']:9.3f} {w['heading_rms']:8.3f} "
-              f"{w['roll_max']:9.3f} {w['pitch_max']:9.3f} {al:8.0f} {tgt:>7s} {ok:>5s}")
+              f"{w['roll_max']:9.3f} {w['pitch_max']:9.3f} {al:8.0f} {tgt:>7s} {ok:>5s} {w['misleading_epochs']:7d} "
+              f"{w['err_sigma_roll_range'][0]:.2f}-{w['err_sigma_roll_range'][1]:.2f}, "
+              f"{w['err_sigma_pitch_range'][0]:.2f}-{w['err_sigma_pitch_range'][1]:.2f}")
     for label, c in con.items():
         print(f"coning 10 Hz 0.002 rad, ideal sensors, {label}: after 120 s roll {c['roll_deg']:.1e}, "
               f"pitch {c['pitch_deg']:.1e}, heading drift {c['heading_drift_deg']:.1e} deg "

@@ -45,7 +45,7 @@ from . import earth
 from .calibration import ImuCalibration
 from .gyro_kf import GyroErrorKf, GyroKfNoise
 from .mru_block import BlockBuilder, MruBlock
-from .mru_measurements import ALIGNING, NOMINAL, Block12Measurements, _wrap
+from .mru_measurements import ALIGNING, NOMINAL, Block12Measurements, TiltNoise, _wrap
 from .mru_run import PlainRun
 from .rotation import quat_to_dcm_point
 from .speedlog import SpeedLogState
@@ -74,6 +74,9 @@ class MruConfig:
     tilt_sigma0_rad: float = 2.0 * DEG
     tilt_noise_floor_rad: float = 0.2 * DEG
     tilt_noise_window_s: float = 120.0
+    tilt_noise_block_s: float = 30.0
+    unmodelled_speed_mps: float = 8.0
+    speedlog_turn_error: float = 0.02
     heading_sigma_rad: float = 0.2 * DEG
     magnetic_sigma_rad: float = 1.0 * DEG
     magnetic_variation_rad: float = math.nan
@@ -91,6 +94,7 @@ class MruConfig:
     def __post_init__(self) -> None:
         positive = ("gyro_arw_rad_sqrt_s", "gyro_bias_rw_rad_s_sqrt_s", "gyro_bias_sigma0_rad_s", "level_time_s",
                     "kf_interval_s", "tilt_sigma0_rad", "tilt_noise_floor_rad", "tilt_noise_window_s",
+                    "tilt_noise_block_s",
                     "heading_sigma_rad", "magnetic_sigma_rad", "aligned_tilt_sigma_rad", "gate_sigma", "max_gap_s")
         for name in positive:
             v = getattr(self, name)
@@ -150,7 +154,7 @@ class Mru(PlainRun, Block12Measurements):
         self._heading_sum = 0.0
         self._heading_n = 0
         self._heading_var = cfg.heading_sigma_rad**2
-        self._tilt_ms = cfg.tilt_sigma0_rad**2
+        self.tilt_noise = TiltNoise(cfg.tilt_noise_block_s, cfg.tilt_noise_window_s, cfg.kf_interval_s)
         self._speedlog = SpeedLogState(cfg.speedlog_derivative_tau_s)
         self._course: CourseOverGround | None = None
         self._last_heading_meas: Heading | None = None
@@ -344,6 +348,23 @@ class Mru(PlainRun, Block12Measurements):
         self._acc_n += 1
         self._acc_time += dt
 
+    def _unmodelled_acceleration(self, t: float, heading: float, yaw_rate: float) -> float:
+        """The manoeuvre acceleration eq. (12) may have missed over the interval [m/s^2]; block 12
+        adds it to the tilt's noise.
+
+        With a speed log, eq. (12)'s centripetal term is the yaw rate times the log's speeds,
+        whose error in a turn (scale, the sway's lag, a reading up to a second old) is taken as
+        ``speedlog_turn_error`` of the speed: 0.3 deg of tilt at 8 deg/s and 20 m/s. Without one,
+        the turn's centripetal acceleration is missed whole: the yaw rate times the speed (GNSS's
+        if known, else ``unmodelled_speed_mps``), 1.2 deg of tilt in a 3 deg/s turn at 7 m/s.
+        """
+        v_log = self._speedlog.velocity_n(t, heading, self.cfg.speedlog_timeout_s) if self.cfg.use_speedlog else None
+        if v_log is not None:
+            return abs(yaw_rate) * self.cfg.speedlog_turn_error * math.hypot(v_log[0], v_log[1])
+        v = self._vel_n
+        speed = math.hypot(v[0], v[1]) if v is not None else self.cfg.unmodelled_speed_mps
+        return abs(yaw_rate) * speed
+
     def _coriolis_n(self) -> Vec:
         """(2 w_ie + w_en) x v: the part of specific force that is not vessel acceleration."""
         v = self._velocity_estimate()
@@ -368,7 +389,9 @@ class Mru(PlainRun, Block12Measurements):
         lever_v = self._lever_velocity_n(w_b)
         lv0 = self._lever_v_start
         f = [(self._acc_f[i] + lever_v[i] - lv0[i]) / T for i in range(3)]      # eq. (11)
-        man = self._speedlog.acceleration_n(t, heading, yaw_rate, self.cfg.speedlog_timeout_s) \
+        # f is the interval's mean: the manoeuvre acceleration at its middle, where the turning
+        # vessel pointed (at the end, a 2.8 m/s^2 turn at 8 deg/s is 4 deg off: 0.2 m/s^2, 1.2 deg)
+        man = self._speedlog.acceleration_n(t, heading - 0.5 * yaw_rate * T, yaw_rate, self.cfg.speedlog_timeout_s) \
             if self.cfg.use_speedlog else (0.0, 0.0, 0.0)
         cor = self._coriolis_n()
         fN = f[0] - man[0] - cor[0]
@@ -376,12 +399,14 @@ class Mru(PlainRun, Block12Measurements):
         z_tilt = np.array([-fE / self._g, fN / self._g])              # eq. (9), derived signs
         C = quat_to_dcm_point(self.q)
         self.kf.predict(T, C)
+        unmodelled = self._unmodelled_acceleration(t, heading, yaw_rate)
         if t > self.external_until:
-            self._update_tilt(z_tilt, T)
+            self._update_tilt(z_tilt, T, unmodelled / self._g)
             self._update_heading()
         else:
             self._heading_sum, self._heading_n = 0.0, 0
         eps, db = self.kf.take_correction()
+        self.tilt_noise.corrected(eps[0:2])
         # Python floats, not numpy scalars: the attitude recursion runs on them per sample (same bits)
         e0, e1, e2 = eps.tolist()
         self.q = qnormalize(qmul(exp_series((e0, e1, e2)), self.q))
@@ -416,6 +441,7 @@ class Mru(PlainRun, Block12Measurements):
             return None
         dq = qnormalize(exp_series((e0, e1, e2)))
         self.q = qnormalize(qmul(dq, self.q))
+        self.tilt_noise.corrected(np.array([e0, e1]))
         P = np.zeros((6, 6))
         P[0:3, 0:3] = 0.5 * (cov_n + cov_n.T) + _FLOOR_COV
         P[3:6, 3:6] = _FLOOR_COV

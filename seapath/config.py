@@ -64,6 +64,9 @@ class MruSection:
     tilt_sigma_initial_deg: float = _key(2.0, 0.01, 30.0)
     tilt_noise_floor_deg: float = _key(0.2, 0.001, 10.0)
     tilt_noise_window_s: float = _key(120.0, 1.0, 3600.0)
+    tilt_noise_block_s: float = _key(30.0, 2.0, 600.0, doc="the tilt noise is measured by means this long (longer than the longest swell period)")
+    unmodelled_speed_mps: float = _key(8.0, 0.0, 100.0, doc="speed assumed in turns without a speed log or GNSS (their tilt noise)")
+    speedlog_turn_error: float = _key(0.02, 0.0, 1.0, doc="the speed log's error in turns, a fraction of the speed (their tilt noise)")
     aligned_tilt_sigma_deg: float = _key(0.2, 0.001, 10.0, doc="NOMINAL below this 1-sigma (the seed paper's static requirement)")
     aligned_heading_sigma_deg: float = _key(1.0, 0.001, 180.0)
     gate_sigma: float = _key(5.0, 1.0, 100.0)
@@ -459,6 +462,9 @@ def mru_config(cfg: Config, calibration: Any = None) -> Any:
         tilt_sigma0_rad=mru.tilt_sigma_initial_deg * DEG,
         tilt_noise_floor_rad=mru.tilt_noise_floor_deg * DEG,
         tilt_noise_window_s=mru.tilt_noise_window_s,
+        tilt_noise_block_s=mru.tilt_noise_block_s,
+        unmodelled_speed_mps=mru.unmodelled_speed_mps,
+        speedlog_turn_error=mru.speedlog_turn_error,
         heading_sigma_rad=aid.heading_sigma_deg * DEG,
         magnetic_sigma_rad=aid.magnetic_sigma_deg * DEG,
         magnetic_variation_rad=aid.magnetic_variation_deg * DEG,

@@ -15,6 +15,7 @@ from seapath.fusion.calibration import ImuCalibration, MagCalibration, TriadCali
     misalignment_matrix
 from seapath.fusion.gyro_kf import GyroErrorKf, GyroKfNoise
 from seapath.fusion.mru import Mru, MruConfig, NOMINAL
+from seapath.fusion.mru_measurements import TiltNoise
 from seapath.fusion.types import Heading, SpeedLog
 
 DEG = math.pi / 180
@@ -66,6 +67,92 @@ def test_kalman_covariance_stays_symmetric_positive_definite():
         kf.take_correction()
         assert np.allclose(kf.P, kf.P.T)
         assert np.linalg.eigvalsh(kf.P).min() > 0
+
+
+def test_tilt_noise_of_waves_is_small_at_the_filter_time_scale_and_whole_at_one_measurement():
+    """A beam sea's 8 s oscillation of 0.5 deg in the tilt measurements: white at 1 s, but a filter
+    that averages 30 of them sees a fraction of it; red noise (a 200 s wander) keeps its weight."""
+    rng = np.random.default_rng(1)
+    k = np.arange(600)
+    waves = np.c_[0.5 * DEG * np.sin(2 * np.pi * k / 8.0), 0.2 * DEG * np.sin(2 * np.pi * k / 6.3 + 1.0)]
+    waves += rng.normal(0.0, 0.02 * DEG, waves.shape)
+    noise = TiltNoise(30.0, 120.0, 1.0)
+    for z in waves:
+        short = noise.update(z, np.full(2, 1.0), 1.0)                     # memory of one measurement
+    long_ = noise.update(waves[-1], np.full(2, 1e-12), 1.0)              # memory of thousands
+    white = np.mean(waves**2, axis=0)
+    assert np.all(short > 0.5 * white)
+    assert np.all(long_ < 0.2 * white)
+    red = TiltNoise(30.0, 120.0, 1.0)
+    wander = np.c_[0.3 * DEG * np.sin(2 * np.pi * k / 200.0), 0.3 * DEG * np.cos(2 * np.pi * k / 200.0)]
+    for z in wander:
+        r = red.update(z, np.full(2, 1e-12), 1.0)
+    assert np.all(r > 3.0 * np.mean(wander**2, axis=0))
+
+
+def test_tilt_noise_does_not_count_the_filter_corrections():
+    """The measurements move with each correction of the attitude: referred back, a converging
+    filter is no noise."""
+    noise = TiltNoise(30.0, 120.0, 1.0)
+    err = np.array([1.0, -0.5]) * DEG
+    for _ in range(200):
+        noise.update(err, np.full(2, 1e-12), 1.0)
+        step = 0.1 * err
+        noise.corrected(step)
+        err = err - step
+    assert np.all(noise.r < (0.001 * DEG) ** 2)
+
+
+@pytest.mark.parametrize("speedlog", [True, False])
+def test_a_fast_turn_is_either_compensated_or_not_claimed(speedlog):
+    """20 m/s at 8 deg/s (2.8 m/s^2): eq. (12) at the interval's end heading was 4 deg off and
+    left 1.2 deg of tilt, NOMINAL; now it is taken at the middle. Without a speed log the turn
+    is missed whole: then the stated sigma must cover the error wherever it says NOMINAL."""
+    rate, u, r, g = 100, 20.0, 8 * DEG, 9.81
+    n = 400 * rate
+    t = np.arange(1, n + 1) / rate
+    dth = np.tile([0.0, 0.0, r / rate], (n, 1))
+    dv = np.tile([0.0, u * r, -g], (n, 1)) / rate
+    mru = Mru(MruConfig(use_speedlog=speedlog))
+    roll, sig, status = [], [], []
+    for k in range(0, n, rate):
+        mru.add_heading(Heading(t[k], (r * t[k]) % (2 * math.pi), 0.1 * DEG))
+        if speedlog:
+            mru.add_speedlog(SpeedLog(t[k], u, 0.0))
+        out = mru.add_imu_block(t[k:k + rate], dth[k:k + rate], dv[k:k + rate])
+        roll.append(out.roll[-1])
+        sig.append(float(np.max(mru.kf.sigma_attitude[0:2])))
+        status.append(mru.status)
+    roll, sig = np.abs(np.array(roll)), np.array(sig)
+    nominal = np.array(status) == NOMINAL
+    if speedlog:
+        assert nominal[-100:].all() and np.max(roll[-100:]) < 0.05 * DEG
+    else:
+        assert np.all(roll[nominal] < np.maximum(3 * sig[nominal], 0.1 * DEG))
+
+
+def test_a_turn_without_a_speed_log_after_a_calm_straight_is_not_claimed():
+    """Aligned on a calm straight course (its tilt noise measured small), then a 3 deg/s turn of
+    40 s at 8 m/s with no speed log: 2.4 deg of centripetal tilt the core cannot see in its
+    noise until it is over. The yaw rate times the unknown speed enters the tilt's noise, so
+    the stated sigma covers the error wherever the core says NOMINAL."""
+    rate, u, g = 100, 8.0, 9.81
+    n = 400 * rate
+    t = np.arange(1, n + 1) / rate
+    r = np.where((t > 200.0) & (t <= 240.0), 3 * DEG, 0.0)
+    heading = np.cumsum(r) / rate
+    dth = np.c_[np.zeros(n), np.zeros(n), r / rate]
+    dv = np.c_[np.zeros(n), u * r, np.full(n, -g)] / rate
+    mru = Mru(MruConfig(use_speedlog=False))
+    worst = 0.0
+    for k in range(0, n, rate):
+        mru.add_heading(Heading(t[k], heading[k] % (2 * math.pi), 0.1 * DEG))
+        out = mru.add_imu_block(t[k:k + rate], dth[k:k + rate], dv[k:k + rate])
+        if mru.status == NOMINAL and t[k] > 200.0:
+            sig = float(np.max(mru.kf.sigma_attitude[0:2]))
+            worst = max(worst, abs(out.roll[-1]) / max(3 * sig, 0.1 * DEG))
+    assert mru.aligned_at is not None and mru.aligned_at < 200.0
+    assert worst < 1.0
 
 
 @pytest.mark.parametrize("axis", [0, 1])
