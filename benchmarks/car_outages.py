@@ -5,7 +5,8 @@ RTK GNSS at 4 Hz; provenance and licence in that folder's README) with
 ``config/examples/gnss_imu_drive.toml``, once per outage, withholding both the
 positions and the velocities for ``--length`` seconds starting ``--starts``
 seconds after the first fix. Scores, per outage, the largest horizontal error of
-the output against the withheld RTK fixes, the error at its end, and the time
+the output against the withheld RTK fixes with the horizontal 1-sigma the output
+stated there and the largest error/sigma, the error at its end, and the time
 after the outage until the output is back within 0.5 m of the fixes; beside them
 the median error with all fixes. The target of the issue: median of the largest
 errors <= 10 m.
@@ -68,13 +69,13 @@ LEVER = (0.0, -0.05, 0.0)
 EARTH_R = 6.371e6
 
 
-def horizontal_error_at_fixes(sol: dict, fixes) -> tuple[np.ndarray, np.ndarray]:
-    """(t, horizontal distance [m]) of the output sample at each fix epoch."""
+def horizontal_error_at_fixes(sol: dict, fixes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, horizontal distance [m], the output's stated horizontal 1-sigma [m]) at each fix epoch."""
     idx = np.minimum(np.searchsorted(sol["t"], fixes.t), len(sol["t"]) - 1)
     ok = np.abs(sol["t"][idx] - fixes.t) < 0.006
     dn = (np.radians(sol["lat"][idx[ok]]) - fixes.lat[ok]) * EARTH_R
     de = (np.radians(sol["lon"][idx[ok]]) - fixes.lon[ok]) * EARTH_R * np.cos(fixes.lat[ok])
-    return fixes.t[ok], np.hypot(dn, de)
+    return fixes.t[ok], np.hypot(dn, de), sol["sigma_horizontal"][idx[ok]]
 
 
 def withheld(src: Path, dst: Path, t0: float, t1: float) -> None:
@@ -94,7 +95,7 @@ def replay(data: Path, work: Path, gap: tuple[float, float] | None) -> dict:
     rep = run_replay(ReplayInputs(str(data / "imu.txt"), gnss=str(gnss), gnss_vel=str(vel)), out,
                      config.load(CONFIG), lever_arm_antenna=LEVER, progress=False)
     sol = read_solution(out)
-    t, err = horizontal_error_at_fixes(sol, textfiles.read_gnss_positions(data / "gnss.txt"))
+    t, err, sig = horizontal_error_at_fixes(sol, textfiles.read_gnss_positions(data / "gnss.txt"))
     row = {"restarts": int(rep.smoother.get("restarts", 0)), "integrity": list(rep.integrity)}
     if gap is None:
         row["median_error_m"] = float(np.median(err))
@@ -102,8 +103,10 @@ def replay(data: Path, work: Path, gap: tuple[float, float] | None) -> dict:
     inside = (t >= gap[0]) & (t < gap[1])
     after = t >= gap[1]
     back = t[after][np.flatnonzero(err[after] < 0.5)]
+    k = int(np.argmax(err[inside]))
     row.update(start_s=gap[0], max_error_m=float(err[inside].max()),
-               end_error_m=float(err[inside][-1]),
+               end_error_m=float(err[inside][-1]), sigma_at_max_m=float(sig[inside][k]),
+               error_over_sigma_max=float(np.max(err[inside] / sig[inside])),
                recovered_after_s=float(back[0] - gap[1]) if back.size else None)
     return row
 
@@ -126,10 +129,11 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(replay(args.data, Path(tmp), (t_first + s, t_first + s + args.length)))
             rows[-1]["start_s"] = s
     print(f"car recording, all fixes: median horizontal error {base['median_error_m']:.3f} m")
-    print(f"{'outage':>8} {'max m':>8} {'end m':>8} {'back s':>8} {'restarts':>9}")
+    print(f"{'outage':>8} {'max m':>8} {'sigma m':>8} {'err/sig':>8} {'end m':>8} {'back s':>8} {'restarts':>9}")
     for r in rows:
         back = "never" if r["recovered_after_s"] is None else f"{r['recovered_after_s']:.1f}"
-        print(f"{r['start_s']:8.0f} {r['max_error_m']:8.1f} {r['end_error_m']:8.1f} {back:>8} {r['restarts']:9d}")
+        print(f"{r['start_s']:8.0f} {r['max_error_m']:8.1f} {r['sigma_at_max_m']:8.1f} {r['error_over_sigma_max']:8.2f} "
+              f"{r['end_error_m']:8.1f} {back:>8} {r['restarts']:9d}")
     med = float(np.median([r["max_error_m"] for r in rows]))
     print(f"median of the largest errors: {med:.1f} m (target <= 10 m)")
     args.json.parent.mkdir(parents=True, exist_ok=True)

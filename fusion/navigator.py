@@ -139,11 +139,12 @@ class PositionTracker:
 
     def __init__(self, lever_imu_to_antenna_b: tuple[float, float, float], gnss_timeout_s: float = 3.0,
                  dr_limit_s: float = 600.0, dr_sigma_growth_m_s: float = 0.2,
-                 blend_tau_s: float = 1.0) -> None:
+                 blend_tau_s: float = 1.0, dr_accel_sigma_mps2: float = 0.0) -> None:
         self.lever = np.asarray(lever_imu_to_antenna_b, dtype=float)
         self.gnss_timeout_s = gnss_timeout_s
         self.dr_limit_s = dr_limit_s
         self.dr_growth = dr_sigma_growth_m_s
+        self.dr_accel_sigma = dr_accel_sigma_mps2     # the processor keeps it current (MRU tilt sigma)
         self.anchor: tuple[float, float, float, float] | None = None   # (t, lat, lon, h)
         self.vel_n = np.zeros(3)
         self.vel_known = False
@@ -392,8 +393,8 @@ class PositionTracker:
             quality = np.where(ages <= self.gnss_timeout_s, self.quality_fix,
                                np.where(ages <= self.gnss_timeout_s + self.dr_limit_s, QUALITY_DR, QUALITY_NONE))
             sigma = np.where(ages <= self.gnss_timeout_s, self.sigma_fix,
-                             np.hypot(self.sigma_fix if math.isfinite(self.sigma_fix) else 0.0,
-                                      self.dr_growth * np.maximum(ages - self.gnss_timeout_s, 0.0)))
+                             self._dr_sigma(self.sigma_fix if math.isfinite(self.sigma_fix) else 0.0,
+                                            np.maximum(ages, 0.0)))
             bad = quality == QUALITY_NONE
         vel = np.empty((n, 3))
         if self.vel_known:
@@ -411,6 +412,14 @@ class PositionTracker:
             sigma = np.where(bad, math.nan, sigma)
         return NavBlock(lat, lon, h, vel, quality.astype(int), sigma)
 
+    def _dr_sigma(self, sigma0: float, tau: Any) -> Any:
+        """Horizontal 1-sigma ``tau`` seconds after the last fix, dead reckoning [m]: the last
+        estimate's, a velocity error growing linearly (``dr_sigma_growth_m_s``) and an acceleration
+        error growing with the square (``dr_accel_sigma_mps2``: the accelerometer bias and the tilt,
+        g times its sigma; a car's 20 mg MEMS bias is 60 m after 25 s, which a linear growth put at
+        5 m)."""
+        return np.hypot(np.hypot(sigma0, self.dr_growth * tau), 0.5 * self.dr_accel_sigma * tau * tau)
+
     def _propagate_small(self, t: list[float], offs: list[Offsets] | None) -> NavBlock:
         """:meth:`propagate` after the dead-reckoning switch, epoch by epoch: the same arithmetic on floats."""
         t0, lat0, lon0, h0 = self.anchor  # type: ignore[misc]
@@ -424,7 +433,7 @@ class PositionTracker:
             if age <= self.gnss_timeout_s:
                 q, sigma = self.quality_fix, self.sigma_fix
             elif age <= self.gnss_timeout_s + self.dr_limit_s:
-                q, sigma = QUALITY_DR, float(np.hypot(sig0, self.dr_growth * max(age - self.gnss_timeout_s, 0.0)))
+                q, sigma = QUALITY_DR, float(self._dr_sigma(sig0, max(age, 0.0)))
             else:
                 rows.append((math.nan,) * 7 + (QUALITY_NONE,))
                 continue

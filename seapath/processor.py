@@ -235,6 +235,7 @@ class Processor:
         self.nav = PositionTracker(tuple(cfg.vessel.lever_arm_imu_to_antenna_m), cfg.aiding.gnss_timeout_s,
                                    cfg.aiding.dead_reckoning_limit_s)
         self.nav.geoid_sep_m = cfg.aiding.geoid_separation_m
+        self._accel_bias_sigma = cfg.imu.accel_residual_bias_mg * 9.80665e-3    # [m/s^2], dead reckoning's sigma
         self._pending: list[tuple[float, int, Any]] = []
         self._after: list[Any] = []        # records due after the last sample run: applied by settle()
         self._t_last = -math.inf           # the last IMU sample run
@@ -506,6 +507,10 @@ class Processor:
         if imu.t.size:
             self._t_last = float(imu.t[-1])
         self.nav.add_acceleration(imu.t, mb.f_n, mb.a_down)
+        if imu.t.size and not self.nav.gnss_ok(float(imu.t[-1])):
+            # dead reckoning: its position error grows with the acceleration error, bias and tilt
+            self.nav.dr_accel_sigma = math.hypot(self._accel_bias_sigma,
+                                                 self.mru.gravity * float(np.max(self.mru.kf.sigma_attitude[0:2])))
         nb = self.nav.propagate(imu.t, self.mru.euler()[2] if self.mru.levelled else math.nan)
         if not self.nav.gnss_ok(float(imu.t[-1])) and nb.quality.size and nb.quality[-1] == QUALITY_DR:
             self.mru.set_velocity(tuple(self.nav.vel_n))

@@ -50,7 +50,7 @@ def test_smoothed_position_follows_rtk(replayed):
     within decimetres of the RTK fixes (measured median 0.23 m; the dataset README notes the
     IMU time tags may lag 30-50 ms, 0.4 m at 10 m/s)."""
     _, sol = replayed
-    _, err = horizontal_error_at_fixes(sol, textfiles.read_gnss_positions(DATA / "gnss.txt"))
+    _, err, _ = horizontal_error_at_fixes(sol, textfiles.read_gnss_positions(DATA / "gnss.txt"))
     assert np.nanmedian(err) < 0.5
     assert np.nanpercentile(err, 95) < 2.0
 
@@ -64,9 +64,14 @@ def test_withheld_gnss_while_moving_is_dead_reckoning_then_recovers(tmp_path):
     run_replay(ReplayInputs(str(DATA / "imu.txt"), gnss=str(gappy), gnss_vel=str(gappy_vel)), out,
                config.load(CONFIG), lever_arm_antenna=LEVER, progress=False)
     sol = read_solution(out)
-    t, err = horizontal_error_at_fixes(sol, textfiles.read_gnss_positions(DATA / "gnss.txt"))
+    t, err, sig = horizontal_error_at_fixes(sol, textfiles.read_gnss_positions(DATA / "gnss.txt"))
     end = err[np.searchsorted(t, t_gap[1] - 0.3)]
     assert end < 20.0, end          # coasting 30 s on this low-cost car IMU: measured about 5 m
+    # the recording has no fixes in the last 8 s of the window: its last one 22 s into it (14 m
+    # off). The stated sigma grows with the 20 mg accelerometer bias, with the square of the time:
+    # there 52 m, where a linear growth stated 3.8 m
+    k = np.flatnonzero(t < t_gap[1])[-1]
+    assert sig[k] > err[k] / 3.0 and sig[k] > 20.0
     inside = (sol["t"] > t_gap[0] + 5) & (sol["t"] < t_gap[1])
     after = (sol["t"] > t_gap[1] + 1) & (sol["t"] < t_gap[1] + 5)
     assert set(sol["quality"][inside]) == {6.0}          # GGA 6: estimated (dead reckoning)
