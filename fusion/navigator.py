@@ -418,7 +418,10 @@ class PositionTracker:
         error growing with the square (``dr_accel_sigma_mps2``: the accelerometer bias and the tilt,
         g times its sigma; a car's 20 mg MEMS bias is 60 m after 25 s, which a linear growth put at
         5 m)."""
-        return np.hypot(np.hypot(sigma0, self.dr_growth * tau), 0.5 * self.dr_accel_sigma * tau * tau)
+        linear = np.hypot(sigma0, self.dr_growth * tau)
+        if not self.dr_accel_sigma > 0.0:
+            return linear                      # (no zero times an infinite age: no fix yet)
+        return np.hypot(linear, 0.5 * self.dr_accel_sigma * tau * tau)
 
     def _propagate_small(self, t: list[float], offs: list[Offsets] | None) -> NavBlock:
         """:meth:`propagate` after the dead-reckoning switch, epoch by epoch: the same arithmetic on floats."""
