@@ -210,16 +210,15 @@ class IntegrityMonitor:
         if seen < c.min_dof:
             why = f"checking the smoother's consistency ({seen:.0f} of {c.min_dof} degrees of freedom)"
             return (ALIGNING, why) if not math.isfinite(self._t_restart) else (DEGRADED, why)
-        if d:
-            for kind, label in KINDS:
-                n, rej = d.get(kind, 0.0), d.get(f"{kind}_rejected", 0.0)
-                if n >= c.min_count and (n - rej) < c.min_accepted * n:
-                    return DEGRADED, f"{rej:.0f} of {n:.0f} GNSS {label} rejected in {c.window_s:.0f} s"
-            for kind, label in KINDS:
-                dof, nis = d.get(f"dof_{kind}", 0.0), d.get(f"nis_{kind}", 0.0)
-                if dof >= c.min_dof and nis > c.max_nis * dof:
-                    return DEGRADED, f"GNSS {label} inconsistent with the IMU (mean NIS {nis / dof:.1f} per " \
-                                     f"degree of freedom in {c.window_s:.0f} s)"
+        for kind, label in KINDS:
+            n, rej = d.get(kind, 0.0), d.get(f"{kind}_rejected", 0.0)
+            if n >= c.min_count and (n - rej) < c.min_accepted * n:
+                return DEGRADED, f"{rej:.0f} of {n:.0f} GNSS {label} rejected in {c.window_s:.0f} s"
+        for kind, label in KINDS:
+            dof, nis = d.get(f"dof_{kind}", 0.0), d.get(f"nis_{kind}", 0.0)
+            if dof >= c.min_dof and nis > c.max_nis * dof:
+                return DEGRADED, f"GNSS {label} inconsistent with the IMU (mean NIS {nis / dof:.1f} per " \
+                                 f"degree of freedom in {c.window_s:.0f} s)"
         if not self.heading_aided:
             if not self.heading_observable:
                 return DEGRADED, f"heading not observable without a heading sensor until the ship turns or " \

@@ -399,9 +399,8 @@ class Mru(PlainRun, Block12Measurements):
         z_tilt = np.array([-fE / self._g, fN / self._g])              # eq. (9), derived signs
         C = quat_to_dcm_point(self.q)
         self.kf.predict(T, C)
-        unmodelled = self._unmodelled_acceleration(t, heading, yaw_rate)
         if t > self.external_until:
-            self._update_tilt(z_tilt, T, unmodelled / self._g)
+            self._update_tilt(z_tilt, T, self._unmodelled_acceleration(t, heading, yaw_rate) / self._g)
             self._update_heading()
         else:
             self._heading_sum, self._heading_n = 0.0, 0

@@ -507,12 +507,13 @@ class Processor:
         if imu.t.size:
             self._t_last = float(imu.t[-1])
         self.nav.add_acceleration(imu.t, mb.f_n, mb.a_down)
-        if imu.t.size and not self.nav.gnss_ok(float(imu.t[-1])):
+        sig_now = self.mru.kf.sigma_attitude
+        coasting = not self.nav.gnss_ok(float(imu.t[-1]))
+        if coasting:
             # dead reckoning: its position error grows with the acceleration error, bias and tilt
-            self.nav.dr_accel_sigma = math.hypot(self._accel_bias_sigma,
-                                                 self.mru.gravity * float(np.max(self.mru.kf.sigma_attitude[0:2])))
+            self.nav.dr_accel_sigma = math.hypot(self._accel_bias_sigma, self.mru.gravity * float(max(sig_now[0:2])))
         nb = self.nav.propagate(imu.t, self.mru.euler()[2] if self.mru.levelled else math.nan)
-        if not self.nav.gnss_ok(float(imu.t[-1])) and nb.quality.size and nb.quality[-1] == QUALITY_DR:
+        if coasting and nb.quality.size and nb.quality[-1] == QUALITY_DR:
             self.mru.set_velocity(tuple(self.nav.vel_n))
         n = imu.t.size
         if self._exported is None:
@@ -520,7 +521,6 @@ class Processor:
         else:
             heave, heave_rate = np.full(n, math.nan), np.full(n, math.nan)
             self._exported.append(MotionInputs(n, mb.a_down, mb.f_n))
-        sig_now = self.mru.kf.sigma_attitude
         sig = sig_now[None, :] if n == 1 else np.tile(sig_now, (n, 1))
         status = [LEVELLING if not math.isfinite(r) else s for r, s in zip(mb.roll.tolist(), mb.status)]
         if n:
