@@ -1,8 +1,8 @@
 """``$PASHR`` attitude sentence (NovAtel SPAN, Applanix POS MV, Trimble): field table and codec.
 
 Problem: many hydrographic packages take attitude as ``$PASHR``, but no vendor
-text states its sign conventions (reference ``/work/shared/TELEGRAMS.md``
-§4.3, **[U]**). We follow the Applanix vessel frame (x forward, y starboard,
+text states its sign conventions (the vendor manuals describe the fields, not the
+signs: undocumented). We follow the Applanix vessel frame (x forward, y starboard,
 z down): roll + port up (= + starboard down, ours), pitch + bow up (ours).
 The heave sign is not documented anywhere: it is **+ up by default** (as the
 reference's worked example) and selectable per output port

@@ -3,7 +3,8 @@
 Problem: multibeam echo sounders take attitude as a 10-byte little-endian
 datagram without a checksum, synchronised on the ``0x90`` byte; a heading
 decoded as int16, or heave with the wrong sign, gives wrong depths without
-any warning. Reference ``/work/shared/TELEGRAMS.md`` §4.4, §4.5.
+any warning. Reference: Kongsberg, *EM Series Datagram Formats* (the attitude
+datagrams of the EM3000 and EM1000 formats); the table below is the whole contract.
 
 =====  ======  ======  =======================================================
 byte   field   type    scale / sign

@@ -3,8 +3,8 @@
 Problem: on a ship's -450 network every listener joins the multicast group
 of the data it wants and uses the TAG block to know who sent a sentence
 (``s:``), whether datagrams were lost (``n:``) and when it was made (``c:``).
-Reference ``/work/shared/TELEGRAMS.md`` §5 (IEC 61162-450:2011 excerpt,
-codekilo transmission groups, gpsd and Signal K TAG handling).
+Reference: IEC 61162-450:2011 (its transmission groups, e.g. NAVD on 239.192.0.4:60004,
+and the TAG block of IEC 61162-1), and how gpsd and Signal K read the TAG block.
 
 Datagram (one sentence per datagram)::
 

@@ -1,6 +1,6 @@
 """iXblue / Exail "STD" attitude and heave: ``$PHTRO`` and ``$PHLIN`` field tables and codecs.
 
-Reference ``/work/shared/TELEGRAMS.md`` §4.8 (Octans STD 1, PHINS, Sonardyne).
+Reference: the iXblue STD formats (Octans "STD 1", PHINS), also read by Sonardyne.
 iXblue's frame is x forward, y port, z up, so the signs differ from ours:
 
 * ``$PHTRO,x.xx,a,y.yy,b``: pitch magnitude with ``M`` (bow up) or ``P`` (bow

@@ -5,7 +5,7 @@ echo sounders, ECDIS, DP and logging systems, which compare fields byte by byte
 and react badly to a sign slip or an extra decimal. This module turns SI values
 (radians, metres, m/s, UTC seconds since 1970-01-01) into sentences.
 
-Assumptions and conventions (reference: ``/work/shared/TELEGRAMS.md``):
+Assumptions and conventions (NMEA 0183 / IEC 61162-1):
 
 * A sentence is ``"$" + body + "*HH"`` where HH is the XOR of the body
   characters in upper-case hex. Encoders return it **without** CR LF; the

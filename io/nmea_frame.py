@@ -9,7 +9,7 @@ Accepted line shape (after removing surrounding whitespace and CR LF)::
 
     [UdPbC\\0] [\\key:value,...*hh\\]... ($|!)address,field,...*hh
 
-Decisions (see ``/work/shared/TELEGRAMS.md`` §1, §3.2 and §5):
+Decisions (after NMEA 0183 and IEC 61162-1 framing, IEC 61162-450 datagrams):
 
 * Only printable ASCII (0x20-0x7E) is allowed after the header; anything else
   is garbled. The sentence must start the line (after header and TAG blocks):

@@ -3,8 +3,7 @@
 Problem: Seapath installations feed echo sounders and DP systems with
 ``$PSXN,23`` attitude at a high rate, gated by the ``$PSXN,20`` quality flags.
 Receivers compare the fields literally, so each field's unit, decimals and
-sign are declared once below (reference: ``/work/shared/TELEGRAMS.md`` §4.1,
-Seapath 200/320 manuals).
+sign are declared once below (reference: the Seapath 200/320 manuals).
 
 Conventions: the wire uses ours unchanged: roll + port up (= + starboard
 down), pitch + bow up, heading degrees true [0, 360), heave **+ down**, rates

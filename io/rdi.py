@@ -1,7 +1,7 @@
 """RDI ``$PRDID`` attitude (Seapath format 10): field table and codec.
 
 ``$PRDID,sPPP.PP,sRRR.RR,HHH.HH``: pitch (+ bow up), roll, heading
-[0, 360). Reference ``/work/shared/TELEGRAMS.md`` §4.9. The roll sign is
+[0, 360). Reference: Teledyne RD Instruments' ``$PRDID`` description. The roll sign is
 **[U]** (the vendor text repeats the pitch wording); seapath writes roll
 + port up (= ours, the Seapath family convention) and the sentence with a
 checksum (pynmea2's sample has one). Invalid data: every field empty.

@@ -2,8 +2,8 @@
 
 Problem: echo sounders and motion compensators read TSS1 by column position,
 with no checksum, so a single shifted character or a wrong sign corrupts
-every sounding. Reference ``/work/shared/TELEGRAMS.md`` §4.2 (NovAtel, UHDAS,
-Seapath 320 App. A.12).
+every sounding. Reference: the TSS1 descriptions of NovAtel, UHDAS and the Seapath
+320 manual (App. A.12).
 
 Line: 25 printable characters + CR LF (the transport adds CR LF)::
 
