@@ -24,3 +24,6 @@ Frames, signs and units (declared once, here)
 * SI units and radians everywhere; degrees, knots and deg/h only at the ``io``
   and ``config`` boundaries.
 """
+import math
+
+DEG = math.pi / 180.0     # one degree in radians: ``x_deg * DEG`` is radians, ``x_rad / DEG`` degrees

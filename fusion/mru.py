@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from . import earth
+from . import DEG, earth
 from .calibration import ImuCalibration
 from .gyro_kf import GyroErrorKf, GyroKfNoise
 from .mru_block import BlockBuilder, MruBlock
@@ -54,7 +54,6 @@ from .strapdown import (Quat, Vec, cross, euler_to_quat, exp_series, qmul, qnorm
 from .types import CourseOverGround, Heading, SpeedLog
 
 Array = NDArray[np.float64]
-DEG = math.pi / 180.0
 
 
 

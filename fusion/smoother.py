@@ -47,7 +47,7 @@ import numpy as np
 from gtsam.symbol_shorthand import B, L, V, X
 from numpy.typing import NDArray
 
-from . import earth
+from . import DEG, earth
 from .gnss_factors import heading_factor, position_lever_factor, velocity_factor, velocity_lever_factor
 from .earth import C_ne_point, ecef_to_lla_point, gravity_point, lla_to_ecef_point
 from .smoother_terms import RateHistory, first_true, hull_lowpass_at_zero, line_at_zero, rate_over_ground_b, rotation_compensated
@@ -56,7 +56,6 @@ from .smoother_window import WindowPolicy
 from .types import GnssFix, GnssVelocity, Heading
 
 Array = NDArray[np.float64]
-DEG = math.pi / 180.0
 UPDATE_TIMES_KEPT = 20000      # update durations kept for the percentiles (a day at 5 Hz would be 432 000)
 RATES_KEPT = 400               # IMU rates kept for the lever-arm rate fit (2 s at 200 Hz)
 MODELS_KEPT = 256              # robust noise models kept for reuse (sigmas repeat: defaults, floors)

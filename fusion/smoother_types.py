@@ -11,8 +11,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from . import DEG
+
 Array = NDArray[np.float64]
-DEG = math.pi / 180.0
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from seapath.io.codec import DEG, Field, Literal, SentenceTable
+from seapath.io.codec import DEG_PER_RAD, Field, Literal, SentenceTable
 
 NAN = math.nan
 
@@ -51,14 +51,14 @@ class Pashr:
 def _rows(heave_scale: float, heave_sign: str) -> tuple:
     return (
         Field("utc", fmt="%.3f", unit="hhmmss.sss", kind="utc"),
-        Field("heading", DEG, "%.2f", "deg true", "0-359.99", kind="heading"),
+        Field("heading", DEG_PER_RAD, "%.2f", "deg true", "0-359.99", kind="heading"),
         Literal("T", with_attr="heading"),
-        Field("roll", DEG, "%+.2f", "deg", "+ port up (= ours), sign always printed", lo=-180, hi=180),
-        Field("pitch", DEG, "%+.2f", "deg", "+ bow up (= ours), sign always printed", lo=-90, hi=90),
+        Field("roll", DEG_PER_RAD, "%+.2f", "deg", "+ port up (= ours), sign always printed", lo=-180, hi=180),
+        Field("pitch", DEG_PER_RAD, "%+.2f", "deg", "+ bow up (= ours), sign always printed", lo=-90, hi=90),
         Field("heave", heave_scale, "%+.2f", "m", heave_sign, lo=-99.99, hi=99.99),
-        Field("sigma_roll", DEG, "%.3f", "deg", "1 sigma", lo=0),
-        Field("sigma_pitch", DEG, "%.3f", "deg", "1 sigma", lo=0),
-        Field("sigma_heading", DEG, "%.3f", "deg", "1 sigma", lo=0),
+        Field("sigma_roll", DEG_PER_RAD, "%.3f", "deg", "1 sigma", lo=0),
+        Field("sigma_pitch", DEG_PER_RAD, "%.3f", "deg", "1 sigma", lo=0),
+        Field("sigma_heading", DEG_PER_RAD, "%.3f", "deg", "1 sigma", lo=0),
         Field("aiding", fmt="%d", kind="int", sign="0 none, 1 GNSS, 2 RTK fixed"),
         Field("status", fmt="%d", kind="int", sign="0 not aligned, 1 aligned"),
     )

@@ -38,7 +38,7 @@ from seapath.io.nmea_frame import FramingPolicy, Reject, unframe
 from seapath.io.nmea_records import ACCEPTED, Reason, Rejection
 
 NAN = math.nan
-DEG = 180.0 / math.pi          # radians -> degrees scale
+DEG_PER_RAD = 180.0 / math.pi   # the scale of an angle field: radians -> degrees
 M = TypeVar("M")
 
 

@@ -29,7 +29,7 @@ import math
 import struct
 from dataclasses import dataclass
 
-from seapath.io.codec import DEG
+from seapath.io.codec import DEG_PER_RAD
 from seapath.io.nmea_frame import Reject
 from seapath.io.nmea_records import Reason
 
@@ -53,10 +53,10 @@ class Bin:
 
 
 FIELDS: tuple[Bin, ...] = (
-    Bin("roll", DEG * 100.0, -17999, 17999, 0x7FFF, "0.01 deg, + port up"),
-    Bin("pitch", DEG * 100.0, -17999, 17999, 0x7FFF, "0.01 deg, + bow up"),
+    Bin("roll", DEG_PER_RAD * 100.0, -17999, 17999, 0x7FFF, "0.01 deg, + port up"),
+    Bin("pitch", DEG_PER_RAD * 100.0, -17999, 17999, 0x7FFF, "0.01 deg, + bow up"),
     Bin("heave_down", -100.0, -999, 999, 0x7FFF, "cm, + up"),
-    Bin("heading", DEG * 100.0, 0, 35999, 0xFFFF, "0.01 deg, clockwise"),
+    Bin("heading", DEG_PER_RAD * 100.0, 0, 35999, 0xFFFF, "0.01 deg, clockwise"),
 )
 
 

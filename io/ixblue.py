@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from seapath.io.codec import DEG, Field, SentenceTable, SignLetter
+from seapath.io.codec import DEG_PER_RAD, Field, SentenceTable, SignLetter
 
 
 @dataclass(frozen=True)
@@ -37,8 +37,8 @@ class Phlin:
 
 
 PHTRO = SentenceTable("PHTRO", (), (
-    SignLetter("pitch", DEG, "%.2f", pos="M", neg="P", unit="deg", sign="M bow up, P bow down"),
-    SignLetter("roll", DEG, "%.2f", pos="T", neg="B", unit="deg", sign="T port up, B port down"),
+    SignLetter("pitch", DEG_PER_RAD, "%.2f", pos="M", neg="P", unit="deg", sign="M bow up, P bow down"),
+    SignLetter("roll", DEG_PER_RAD, "%.2f", pos="T", neg="B", unit="deg", sign="T port up, B port down"),
 ), Phtro)
 
 PHLIN = SentenceTable("PHLIN", (), (

@@ -421,29 +421,3 @@ def encode_vhw(heading_true_rad: float, speed_water_mps: float, talker: str = "V
     fields = [_angle_deg(heading_true_rad, d.vhw_heading), "T", "", "M",
               _knots(speed_water_mps, d.speed), "N", _kmh(speed_water_mps, d.speed), "K"]
     return _frame(talker + "VHW", fields)
-
-
-# ---------------------------------------------------------------- Seatex $PSXN
-
-def encode_psxn20(horiz_q: int, height_q: int, heading_q: int, rollpitch_q: int) -> str:
-    """``$PSXN,20`` quality flags (0 normal, 1 reduced, 2 invalid); the field table is in
-    :mod:`seapath.io.psxn` (one implementation for the service and these helpers)."""
-    qs = (horiz_q, height_q, heading_q, rollpitch_q)
-    if any(q not in (0, 1, 2) for q in qs):
-        raise ValueError(f"PSXN,20 qualities must be 0, 1 or 2, got {qs}")
-    from .psxn import PSXN20, Psxn20
-    return PSXN20.encode(Psxn20(*qs))
-
-
-def encode_psxn23(roll_rad: float, pitch_rad: float, heading_rad: float, heave_down_m: float) -> str:
-    """``$PSXN,23`` attitude and heave (roll + port up, pitch + bow up, heave + down): see
-    :mod:`seapath.io.psxn` for the field table. Worked example -> ``$PSXN,23,2.50,-1.25,123.45,0.32*14``."""
-    from .psxn import PSXN23, Psxn23
-    return PSXN23.encode(Psxn23(roll_rad, pitch_rad, heading_rad, heave_down_m))
-
-
-def encode_psxn24(roll_rate_rad_s: float, pitch_rate_rad_s: float, yaw_rate_rad_s: float,
-                  heave_rate_down_mps: float) -> str:
-    """``$PSXN,24`` rates and vertical velocity (+ down): see :mod:`seapath.io.psxn`."""
-    from .psxn import PSXN24, Psxn24
-    return PSXN24.encode(Psxn24(roll_rate_rad_s, pitch_rate_rad_s, yaw_rate_rad_s, heave_rate_down_mps))

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from seapath.io.codec import DEG, Field, SentenceTable
+from seapath.io.codec import DEG_PER_RAD, Field, SentenceTable
 
 NAN = math.nan
 
@@ -96,17 +96,39 @@ PSXN22 = SentenceTable("PSXN", ("22",), (
 
 PSXN23 = SentenceTable("PSXN", ("23",), (
     #      attr        scale  format  unit   sign on the wire
-    Field("roll", DEG, "%.2f", "deg", "+ port up (= ours)", lo=-180, hi=180),
-    Field("pitch", DEG, "%.2f", "deg", "+ bow up (= ours)", lo=-90, hi=90),
-    Field("heading", DEG, "%.2f", "deg true", "0.00-359.99 clockwise", kind="heading"),
+    Field("roll", DEG_PER_RAD, "%.2f", "deg", "+ port up (= ours)", lo=-180, hi=180),
+    Field("pitch", DEG_PER_RAD, "%.2f", "deg", "+ bow up (= ours)", lo=-90, hi=90),
+    Field("heading", DEG_PER_RAD, "%.2f", "deg true", "0.00-359.99 clockwise", kind="heading"),
     Field("heave_down", 1.0, "%.2f", "m", "+ down (= ours)"),
 ), Psxn23)
 
 PSXN24 = SentenceTable("PSXN", ("24",), (
-    Field("roll_rate", DEG, "%.2f", "deg/s", "+ while the port side moves up"),
-    Field("pitch_rate", DEG, "%.2f", "deg/s", "+ while the bow moves up"),
-    Field("yaw_rate", DEG, "%.2f", "deg/s", "+ while the bow moves to starboard"),
+    Field("roll_rate", DEG_PER_RAD, "%.2f", "deg/s", "+ while the port side moves up"),
+    Field("pitch_rate", DEG_PER_RAD, "%.2f", "deg/s", "+ while the bow moves up"),
+    Field("yaw_rate", DEG_PER_RAD, "%.2f", "deg/s", "+ while the bow moves to starboard"),
     Field("heave_rate_down", 1.0, "%.2f", "m/s", "+ downwards"),
 ), Psxn24)
 
 TABLES = {"20": PSXN20, "21": PSXN21, "22": PSXN22, "23": PSXN23, "24": PSXN24}
+
+
+# ---------------------------------------------------------------- encoders from plain values
+
+def encode_psxn20(horiz_q: int, height_q: int, heading_q: int, rollpitch_q: int) -> str:
+    """``$PSXN,20`` quality flags (0 normal, 1 reduced, 2 invalid)."""
+    qs = (horiz_q, height_q, heading_q, rollpitch_q)
+    if any(q not in (0, 1, 2) for q in qs):
+        raise ValueError(f"PSXN,20 qualities must be 0, 1 or 2, got {qs}")
+    return PSXN20.encode(Psxn20(*qs))
+
+
+def encode_psxn23(roll_rad: float, pitch_rad: float, heading_rad: float, heave_down_m: float) -> str:
+    """``$PSXN,23`` attitude and heave (roll + port up, pitch + bow up, heave + down).
+    Worked example -> ``$PSXN,23,2.50,-1.25,123.45,0.32*14``."""
+    return PSXN23.encode(Psxn23(roll_rad, pitch_rad, heading_rad, heave_down_m))
+
+
+def encode_psxn24(roll_rate_rad_s: float, pitch_rate_rad_s: float, yaw_rate_rad_s: float,
+                  heave_rate_down_mps: float) -> str:
+    """``$PSXN,24`` rates and vertical velocity (+ down)."""
+    return PSXN24.encode(Psxn24(roll_rate_rad_s, pitch_rate_rad_s, yaw_rate_rad_s, heave_rate_down_mps))

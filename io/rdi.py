@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from seapath.io.codec import DEG, Field, SentenceTable
+from seapath.io.codec import DEG_PER_RAD, Field, SentenceTable
 
 
 @dataclass(frozen=True)
@@ -23,7 +23,7 @@ class Prdid:
 
 
 PRDID = SentenceTable("PRDID", (), (
-    Field("pitch", DEG, "%+07.2f", "deg", "+ bow up", lo=-90, hi=90),
-    Field("roll", DEG, "%+07.2f", "deg", "+ port up ([U], Seapath family)", lo=-180, hi=180),
-    Field("heading", DEG, "%06.2f", "deg true", "0-359.99", kind="heading"),
+    Field("pitch", DEG_PER_RAD, "%+07.2f", "deg", "+ bow up", lo=-90, hi=90),
+    Field("roll", DEG_PER_RAD, "%+07.2f", "deg", "+ port up ([U], Seapath family)", lo=-180, hi=180),
+    Field("heading", DEG_PER_RAD, "%06.2f", "deg true", "0-359.99", kind="heading"),
 ), Prdid)

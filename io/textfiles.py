@@ -18,7 +18,7 @@ Common rules for all formats
   ``warnings`` of the result.
 * Numbers are decimal or scientific notation; the physical limits are those of
   :mod:`seapath.fusion.plausible`. Any error raises
-  :class:`~seapath.errors.InputFormatError` naming the file, the 1-based line
+  :class:`~seapath.io.errors.InputFormatError` naming the file, the 1-based line
   number and what was expected versus found, with the raw line.
 
 Formats
@@ -66,7 +66,7 @@ from typing import BinaryIO, Iterable, Iterator, Sequence
 
 import numpy as np
 
-from seapath.errors import InputFormatError
+from seapath.io.errors import InputFormatError
 from seapath.fusion import plausible
 from seapath.fusion.types import GnssFix, GnssVelocity, ImuSample
 from seapath.io.nmea_in import NmeaDecoder

@@ -40,6 +40,10 @@ from collections import Counter
 from dataclasses import dataclass
 from typing import Any, Callable
 
+import serial
+
+from seapath.io.pps import PpsCapture
+
 log = logging.getLogger(__name__)
 Clock = Callable[[], float]
 DATA, PPS = "data", "pps"
@@ -181,7 +185,6 @@ class SerialReader(InputReader):
         self.port: Any = None
         self.pps = None
         if pps_line:
-            from seapath.io.pps import PpsCapture
             self.pps = PpsCapture(lambda: self.port, pps_line, lambda t: self.put(b"", PPS, t),
                                   pps_edge, clock=self.clock)
 
@@ -196,7 +199,6 @@ class SerialReader(InputReader):
         super().stop()
 
     def _session(self) -> None:
-        import serial
         port = serial.Serial(None, timeout=0.05, exclusive=True, **self.settings)
         port.port = self.path
         port.open()

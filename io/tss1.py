@@ -34,7 +34,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from seapath.io.codec import DEG
+from seapath.io.codec import DEG_PER_RAD
 from seapath.io.nmea_frame import Reject
 from seapath.io.nmea_records import Reason
 
@@ -71,9 +71,9 @@ COLUMNS: tuple[Col, ...] = (
     Col(" ", 1, "lit"),
     Col("heave_down", 5, "signed", -100.0, "cm, + up"),
     Col("status", 1, "letter"),
-    Col("roll_tss", 5, "signed", DEG * 100.0, "0.01 deg, + port up"),
+    Col("roll_tss", 5, "signed", DEG_PER_RAD * 100.0, "0.01 deg, + port up"),
     Col(" ", 1, "lit"),
-    Col("pitch", 5, "signed", DEG * 100.0, "0.01 deg, + bow up"),
+    Col("pitch", 5, "signed", DEG_PER_RAD * 100.0, "0.01 deg, + bow up"),
 )
 STATUS_LETTERS = "UuGgHhFf"
 _LIMIT = {"hex_u": (0, 0xFF), "hex_s": (-0x8000, 0x7FFF), "signed": (-9999, 9999)}

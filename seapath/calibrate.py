@@ -36,11 +36,11 @@ from numpy.typing import NDArray
 
 from .calfile import dump_calibration, load_calibration
 from .errors import SeapathError
-from .fusion import calfit, rotation
+from .fusion import DEG, calfit, rotation
 from .fusion.calibration import ImuCalibration, MagCalibration, TriadCalibration
+from .sim import calsession
 
 Array = NDArray[np.float64]
-DEG = math.pi / 180.0
 
 from .calplan import (  # noqa: F401 - the plan and session API, re-exported
     SCHEDULE_COLUMNS,
@@ -394,7 +394,6 @@ def _plan_command(args: argparse.Namespace, out: IO[str], err: IO[str]) -> int:
 
 
 def _simulate_command(args: argparse.Namespace, out: IO[str], err: IO[str]) -> int:
-    from .sim import calsession
     if args.fault is not None and args.fault not in calsession.FAULTS:
         raise SeapathError(f"--fault: expected one of {', '.join(calsession.FAULTS)}, found {args.fault!r}")
     sim = (calsession.write_swing_session(args.out, seed=args.seed) if args.swing

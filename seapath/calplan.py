@@ -15,11 +15,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import ConfigError, InputFormatError, SeapathError
-from .fusion import calfit, earth, rotation
+from .fusion import DEG, calfit, earth, rotation
 from .io.textfiles import ImuColumns, read_imu
 
 Array = NDArray[np.float64]
-DEG = math.pi / 180.0
 SCHEDULE_COLUMNS = "name t_start_s t_end_s setpoint_C roll_deg pitch_deg yaw_deg table_rate_deg_s".split()
 FACES = {"+x": (0.0, -90.0, 0.0), "-x": (0.0, 90.0, 0.0), "+y": (90.0, 0.0, 0.0), "-y": (-90.0, 0.0, 0.0),
          "+z": (0.0, 0.0, 0.0), "-z": (180.0, 0.0, 0.0)}

@@ -7,12 +7,24 @@ what was expected, and exit with status 2.
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import math
+import os
 import sys
+from multiprocessing import util
+from pathlib import Path
 from typing import Sequence
 
-from .errors import SeapathError
+from . import calfile, calibrate, config, logsetup
+from .console import DEFAULT_CONNECT, Console
+from .daemon import Daemon, check_runtime
+from .errors import InputFormatError, SeapathError
+from .processor import AIDING
+from .recording import replay_recording
+from .replay import ReplayInputs, run_replay
+from .report import write_report
+from .sim import dataset, scenarios
 
 EXIT_USAGE = 2
 
@@ -28,7 +40,6 @@ def _triple(text: str) -> tuple[float, float, float]:
 
 
 def _aiding(text: str) -> set[str]:
-    from .processor import AIDING
     if text.strip() == "none":
         return set()
     items = {x.strip() for x in text.split(",") if x.strip()}
@@ -117,8 +128,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from . import config, logsetup
-    from .daemon import Daemon
     cfg = config.load(args.config)
     daemon = Daemon(cfg, duration_s=args.duration)
     daemon.log_files = logsetup.install_from_config(cfg.log, level="DEBUG" if args.verbose else None)
@@ -129,7 +138,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from .sim import dataset, scenarios
     if args.scenario not in scenarios.SCENARIOS:
         raise SeapathError(f"unknown scenario {args.scenario!r}; expected one of {', '.join(scenarios.SCENARIOS)}")
     info = dataset.write_dataset(args.out, args.scenario, args.duration, seed=args.seed)
@@ -146,8 +154,6 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 def _output_file(path: str, what: str = "--solution") -> None:
     """Refuse, before any work, an output path that cannot be written as a file."""
-    import os
-    from pathlib import Path
     p = Path(path)
     parent = p.parent if str(p.parent) else Path(".")
     if p.is_dir():
@@ -165,8 +171,6 @@ def _output_file(path: str, what: str = "--solution") -> None:
 
 
 def _cmd_replay_recording(args: argparse.Namespace) -> int:
-    from . import config
-    from .recording import replay_recording
     if args.imu or args.nmea or args.gnss or args.gnss_vel or args.lever_arm_antenna or args.aiding is not None:
         raise SeapathError("--recording replays the recorded inputs with the recorded configuration; "
                            "expected no --imu/--nmea/--gnss/--gnss-vel/--lever-arm-antenna/--aiding with it")
@@ -182,8 +186,6 @@ def _cmd_replay_recording(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from . import config
-    from .replay import ReplayInputs, run_replay
     _output_file(args.solution)
     if args.recording:
         return _cmd_replay_recording(args)
@@ -217,9 +219,6 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _cmd_check_config(args: argparse.Namespace) -> int:
-    import json
-    from . import calfile, config
-    from .daemon import check_runtime
     cfg = config.load(args.file)
     check_runtime(cfg)
     cal = config.calibration_path(cfg)
@@ -231,18 +230,15 @@ def _cmd_check_config(args: argparse.Namespace) -> int:
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    from . import calibrate
     return calibrate.run_command(args, sys.stdout, sys.stderr)
 
 
 def _cmd_console(args: argparse.Namespace) -> int:
-    from .console import DEFAULT_CONNECT, Console
     con = Console(args.connect or DEFAULT_CONNECT, args.prefix, args.threshold_deg)
     return con.run(sys.stdout, once=args.once, as_json=args.json, timeout_s=args.timeout)
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from .report import write_report
     rep = write_report(args.solution, args.out, truth=args.truth)
     for p in rep.images:
         print(p)
@@ -278,7 +274,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     try:
         rc = COMMANDS[args.command](args)
-    except SeapathError as e:
+    except (SeapathError, InputFormatError) as e:
         print(f"seapath {args.command}: error: {e}", file=sys.stderr)
         rc = EXIT_USAGE
     except KeyboardInterrupt:
@@ -296,8 +292,6 @@ def _exit_without_finalisation(rc: int) -> None:
     session and the link thread were closed cleanly. The daemon has by then closed its
     recordings, solution file, outputs and the smoother process, so the process ends here.
     """
-    import os
-    from multiprocessing import util
     util._exit_function()           # multiprocessing's own atexit: finalisers, children (releases semaphores)
     logging.shutdown()
     sys.stdout.flush()

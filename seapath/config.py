@@ -18,8 +18,11 @@ from pathlib import Path
 from typing import Any, get_type_hints
 
 from .errors import ConfigError
+from .fusion import DEG
+from .fusion.calibration import ImuCalibration
+from .fusion.lever import MotionConfig
+from .fusion.mru import MruConfig
 
-DEG = math.pi / 180.0
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
 
 
@@ -446,8 +449,6 @@ def calibration_path(cfg: Config) -> Path | None:
 
 def mru_config(cfg: Config, calibration: Any = None) -> Any:
     """The MRU core's configuration in SI units (the one place where units are converted)."""
-    from .fusion.calibration import ImuCalibration
-    from .fusion.mru import MruConfig
 
     imu, mru, aid = cfg.imu, cfg.mru, cfg.aiding
     return MruConfig(
@@ -481,7 +482,6 @@ def mru_config(cfg: Config, calibration: Any = None) -> Any:
 
 def motion_config(cfg: Config) -> Any:
     """Configuration of the surge/sway, delayed-heave and monitoring-point engine, in SI units."""
-    from .fusion.lever import MotionConfig
 
     h = cfg.heave
     points = (("cg", tuple(cfg.vessel.lever_arm_imu_to_cg_m)),

@@ -23,6 +23,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Sequence, TextIO
 
+import zenoh
+
 from .zenoh_link import PAYLOAD_VERSION
 
 DEFAULT_CONNECT = ("tcp/127.0.0.1:7448",)
@@ -43,7 +45,6 @@ class UnitView:
 
 def session_config(connect: Sequence[str], multicast: bool = False) -> Any:
     """Peer mode, no listening, explicit endpoints (retried in the background); multicast scouting off."""
-    import zenoh
     conf = zenoh.Config()
     conf.insert_json5("mode", '"peer"')
     conf.insert_json5("listen/endpoints", "[]")
@@ -146,7 +147,6 @@ class Console:
             u.alive = True
 
     def on_liveliness(self, sample: Any) -> None:
-        import zenoh
         name = str(sample.key_expr).removeprefix(self.prefix + "/")
         with self.lock:
             self._unit(name).alive = sample.kind == zenoh.SampleKind.PUT
@@ -158,7 +158,6 @@ class Console:
         zenoh does not retry a peer's connect endpoints after the session opened, so when nothing
         has arrived for :data:`RECONNECT_S` the session is reopened (a unit started or restarted later).
         """
-        import zenoh
         stop = stop or threading.Event()
         deadline = time.monotonic() + timeout_s
         try:

@@ -50,6 +50,8 @@ import numpy as np
 
 from . import calfile, config as config_mod, health as health_mod
 from .health import SolutionHealth
+from .io.codec import DEG_PER_RAD
+from .io.inputs import InputPipeline
 from .io.nmea_in import NmeaDecoder, NmeaGnssAssembler
 from .outputs import Publisher, check_section
 from .processor import Processor, Snapshot, SolutionBlock
@@ -57,10 +59,10 @@ from .recording import NavStepper, build_health, gnss_inputs, input_specs
 from .scheduling import RealtimeThreads, WakeLatency
 from .solution import DelayedWriter, SolutionWriter, delayed_path
 from .sources import LiveSource, SimulatorSource, SourceBlock
+from .sources import make_reader
 from .zenoh_link import ZenohLink, check_zenoh
 
 log = logging.getLogger(__name__)
-DEG = 180.0 / math.pi
 WATCHDOG_S = 0.01             # live inputs: health checked at least this often without data
 FLUSH_INTERVAL_S = 1.0        # the solution CSV is flushed this often (readable after a kill -9)
 BATCH_S = 0.02                # solution blocks go to the CSV and the zenoh publisher thread this often
@@ -68,14 +70,15 @@ HEALTH_LOG_INTERVAL_S = 60.0  # health (inputs, recording, outputs) logged this 
 
 
 def status_line(s: Snapshot, nmea_ok: int, nmea_bad: int) -> str:
-    lat = f"{abs(s.lat) * DEG:9.5f}{'N' if s.lat >= 0 else 'S'}" if math.isfinite(s.lat) else "      ---"
-    lon = f"{abs(s.lon) * DEG:10.5f}{'E' if s.lon >= 0 else 'W'}" if math.isfinite(s.lon) else "       ---"
+    lat = f"{abs(s.lat) * DEG_PER_RAD:9.5f}{'N' if s.lat >= 0 else 'S'}" if math.isfinite(s.lat) else "      ---"
+    lon = f"{abs(s.lon) * DEG_PER_RAD:10.5f}{'E' if s.lon >= 0 else 'W'}" if math.isfinite(s.lon) else "       ---"
 
     def f(x: float, fmt: str) -> str:
         return fmt % x if math.isfinite(x) else "---"
 
-    return (f"t {s.t:8.1f}  {s.health:8s} {s.status:9s} roll {f(s.roll * DEG, '%6.2f')} pitch {f(s.pitch * DEG, '%6.2f')} "
-            f"hdg {f(s.heading * DEG, '%6.2f')} heave {f(s.heave, '%5.2f')} m  {lat} {lon} q{s.quality}  "
+    roll, pitch, hdg = (f(x * DEG_PER_RAD, '%6.2f') for x in (s.roll, s.pitch, s.heading))
+    return (f"t {s.t:8.1f}  {s.health:8s} {s.status:9s} roll {roll} pitch {pitch} "
+            f"hdg {hdg} heave {f(s.heave, '%5.2f')} m  {lat} {lon} q{s.quality}  "
             f"nmea {nmea_ok} ok/{nmea_bad} bad")
 
 
@@ -170,8 +173,6 @@ def check_runtime(cfg: config_mod.Config) -> None:
     for o in cfg.output:
         check_section(o)
     if cfg.input:
-        from .io.inputs import InputPipeline
-        from .sources import make_reader
         specs = input_specs(cfg)
         if len({s.name for s in specs}) != len(specs):
             raise config_mod.ConfigError(f"[[input]] name: expected distinct names, found {[s.name for s in specs]}")

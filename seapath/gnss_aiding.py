@@ -36,6 +36,7 @@ import math
 import multiprocessing as mp
 import os
 import queue
+import time as _time
 from collections import deque
 from dataclasses import replace
 from typing import Any
@@ -43,7 +44,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .fusion import rotation
+from .fusion import DEG, rotation
 from .fusion.integrity import IntegrityMonitor
 from .fusion.mru import Mru, MruBlock
 from .fusion.rotation import quat_to_dcm_point
@@ -54,7 +55,6 @@ from .lifeline import exit_with_parent
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
-DEG = math.pi / 180.0
 
 
 class InlineSmoother:
@@ -219,7 +219,6 @@ class ProcessSmoother:
         daemon: the next sample has arrived and must not wait behind the smoother). A
         result that is not there yet is applied when it comes, and counted as late.
         """
-        import time as _time
         deadline = _time.monotonic() + wait_s
         slice_s = 0.01 if self.interrupt is None else self.INTERRUPT_POLL_S
         while True:

@@ -37,6 +37,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable
 
+from .config import ConfigError
 from .fusion.types import GnssFix, Heading, SpeedLog
 
 log = logging.getLogger(__name__)
@@ -198,7 +199,6 @@ def feed_records(states: SolutionHealth, imu_t: Any, records: Iterable[Any]) -> 
 
 def rules(section: Any) -> dict[str, SensorRule]:
     """The limits of a ``[health]`` section per role (ConfigError naming the section if inconsistent)."""
-    from .config import ConfigError
     h = section
     try:
         return {"imu": imu_rule(h.imu_invalid_after_s),

@@ -34,6 +34,8 @@ import threading
 from pathlib import Path
 from typing import Any, TextIO
 
+import serial
+
 from .config import ConfigError, OutputSection
 from .io import iec450
 from .telegrams import NOT_NMEA, TELEGRAMS, PortOptions, Telegram, TelegramContext, compose_telegrams
@@ -183,7 +185,6 @@ class SerialPort(OutputPort):
                 self.dropped += 1
 
     def _open(self) -> Any:
-        import serial
         s = self.section
         flow = s.flow_control
         port = serial.Serial(None, baudrate=s.baud, bytesize=s.data_bits, parity=_PARITY[s.parity],

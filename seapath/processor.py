@@ -18,6 +18,7 @@ record had come before that sample.
 """
 from __future__ import annotations
 
+from dataclasses import replace
 import logging
 import math
 from dataclasses import dataclass, field
@@ -225,7 +226,6 @@ class Processor:
         if unknown:
             raise ValueError(f"unknown aiding {', '.join(sorted(unknown))}; expected some of {', '.join(AIDING)}")
         mcfg = config_mod.mru_config(cfg, calibration)
-        from dataclasses import replace
         mcfg = replace(mcfg, use_heading=mcfg.use_heading and "heading" in self.aiding,
                        use_speedlog=mcfg.use_speedlog and "speedlog" in self.aiding,
                        use_magnetometer=mcfg.use_magnetometer and "magnetic" in self.aiding)

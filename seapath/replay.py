@@ -20,12 +20,14 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from . import calfile, config as config_mod, health
+from .fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading, SpeedLog
 from .io import textfiles
 from .io.nmea_in import NmeaDecoder, NmeaGnssAssembler
 from .processor import AIDING, ImuArrays, Processor
 from .pipeline import SolutionStage
 from .progress import Progress
 from .solution import SolutionWriter
+from .solution import delayed_path, write_delayed
 
 log = logging.getLogger(__name__)
 CHUNK_SAMPLES = 1000
@@ -88,7 +90,6 @@ def load_events(inputs: ReplayInputs) -> tuple[list[Any], dict[str, int], list[s
 
 
 def provided_aiding(events: Iterable[Any], imu_has_mag: bool) -> set[str]:
-    from .fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading, SpeedLog
     kinds = {GnssFix: "gnss", GnssVelocity: "gnss", CourseOverGround: "gnss", Heading: "heading",
              SpeedLog: "speedlog"}
     found = {kinds[type(e)] for e in events if type(e) in kinds}
@@ -192,7 +193,6 @@ def run_replay(inputs: ReplayInputs, solution_path: str | Path, cfg: config_mod.
     report.smoother = proc.gnss.stats() if proc.gnss is not None else {}
     proc.close()
     if report.delayed:
-        from .solution import delayed_path, write_delayed
         write_delayed(delayed_path(solution_path), report.delayed)
     report.wall_s = time.perf_counter() - start
     report.duration_s = float(imu.t[-1] - imu.t[0]) if len(imu) > 1 else 0.0

@@ -38,6 +38,7 @@ from typing import TextIO
 import numpy as np
 
 from .fusion.lever import POINT_QUANTITIES, MotionBlock, point_columns
+from .fusion.rotation import dcm_to_euler
 from .processor import SolutionBlock
 
 BASE_COLUMNS = ("t", "lat", "lon", "h", "vn", "ve", "vd", "roll", "pitch", "heading", "heave", "heave_rate",
@@ -210,7 +211,6 @@ class DelayedWriter:
         self.rows = 0
 
     def write(self, estimates: list) -> None:
-        from .fusion.rotation import dcm_to_euler
         deg = 180.0 / math.pi
         for e in estimates:
             r, p, h = (float(x) * deg for x in dcm_to_euler(e.C_nb))

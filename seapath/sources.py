@@ -37,6 +37,8 @@ from .io.transports import (DATA, FileReader, InputReader, SerialReader, TcpClie
 from .health import last_arrivals
 from .processor import ImuArrays
 from .recording import RecordingWriter, config_record, imu_arrays, input_specs
+from .sim.scenarios import SCENARIOS
+from .sim.simulator import LiveSimulator
 
 log = logging.getLogger(__name__)
 _PARITY = {"none": "N", "even": "E", "odd": "O", "mark": "M", "space": "S"}
@@ -59,8 +61,6 @@ class SimulatorSource:
     live = False
 
     def __init__(self, section: SourceSection, block_s: float = 0.05) -> None:
-        from .sim.scenarios import SCENARIOS
-        from .sim.simulator import LiveSimulator
         if section.scenario not in SCENARIOS:
             raise ConfigError(f"[source] scenario: expected one of {', '.join(SCENARIOS)}, "
                               f"found {section.scenario!r}")
@@ -249,7 +249,6 @@ class SimulatorEmitter:
     def __init__(self, imu_write: Callable[[bytes], Any], nmea_write: Callable[[bytes], Any] | None = None,
                  scenario: str = "transit", seed: int = 1, speedup: float = 1.0,
                  block_s: float = 0.05, sensor_time0_s: float = 100.0) -> None:
-        from .sim.simulator import LiveSimulator
         self.sim = LiveSimulator(scenario, seed=seed)
         self.imu_write, self.nmea_write = imu_write, nmea_write
         self.speedup, self.block_s = speedup, block_s

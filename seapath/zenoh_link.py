@@ -65,20 +65,21 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
+import zenoh
 
 from . import __version__, config as config_mod
+from .errors import ConfigError
+from .io.codec import DEG_PER_RAD
 from .processor import SolutionBlock, Snapshot
 
 log = logging.getLogger(__name__)
 PAYLOAD_VERSION = 1
-DEG = 180.0 / math.pi
 DATA_KEYS = ("attitude", "nav", "heave", "status")
 _BAD_CHUNK = set("*$?#/ ")
 
 
 def base_key(cfg: config_mod.Config) -> str:
     """``<key_prefix>/<vessel>/<unit>``; raises ConfigError when a name cannot be a key chunk."""
-    from .errors import ConfigError
     z, v = cfg.zenoh, cfg.vessel
     for where, name in (("[vessel] name", v.name), ("[vessel] unit", v.unit)):
         if not name or _BAD_CHUNK & set(name):
@@ -93,7 +94,6 @@ def base_key(cfg: config_mod.Config) -> str:
 def check_zenoh(cfg: config_mod.Config) -> None:
     """What ``[zenoh]`` needs beyond the schema, for ``check-config`` and ``run`` alike: the
     key names, and a ``config_json5`` zenoh can read (raises ConfigError naming the key)."""
-    from .errors import ConfigError
     base_key(cfg)
     try:
         zenoh_config(cfg.zenoh)
@@ -105,7 +105,6 @@ def check_zenoh(cfg: config_mod.Config) -> None:
 
 def zenoh_config(section: config_mod.ZenohSection) -> Any:
     """The session configuration: ``config_json5`` if given, else peer mode on loopback, no multicast."""
-    import zenoh
     if section.config_json5.strip():
         return zenoh.Config.from_json5(section.config_json5)
     conf = zenoh.Config()
@@ -254,8 +253,9 @@ class ZenohLink:
                 "heading_known": s.heading_known, "heading_aided": s.heading_aided,
                 "heave_settled": s.heave_settled, "surge_sway_settled": s.surge_sway_settled,
                 "gga_quality": s.quality, "nsat": s.nsat, "hdop": num(s.hdop, 2),
-                "sigma_roll_deg": num(s.sigma_att[0] * DEG), "sigma_pitch_deg": num(s.sigma_att[1] * DEG),
-                "sigma_heading_deg": num(s.sigma_att[2] * DEG), "sigma_horizontal_m": num(s.sigma_h, 3),
+                "sigma_roll_deg": num(s.sigma_att[0] * DEG_PER_RAD),
+                "sigma_pitch_deg": num(s.sigma_att[1] * DEG_PER_RAD),
+                "sigma_heading_deg": num(s.sigma_att[2] * DEG_PER_RAD), "sigma_horizontal_m": num(s.sigma_h, 3),
                 "heave_divergence_m": num(s.heave_divergence_m, 3),
                 "heave_divergence_alarm": s.heave_divergence_alarm,
                 "integrity": s.integrity, "integrity_reason": s.integrity_reason,
@@ -297,7 +297,6 @@ class ZenohLink:
             self.stats.discarded_blocks += 1
 
     def _serve(self) -> None:
-        import zenoh
         with zenoh.open(zenoh_config(self.section)) as session:
             pubs = {k: session.declare_publisher(f"{self.base}/{k}", encoding=zenoh.Encoding.APPLICATION_JSON,
                                                  congestion_control=zenoh.CongestionControl.BLOCK,
@@ -400,10 +399,10 @@ class ZenohLink:
         out = []
         for i in idx.tolist():
             self._seq["attitude"] += 1
-            rate = b.rate_b[i] * DEG
+            rate = b.rate_b[i] * DEG_PER_RAD
             out.append({"v": PAYLOAD_VERSION, **self._ids, "seq": self._seq["attitude"], **self._times(item, b, i),
-                        "roll_deg": num(b.roll[i] * DEG), "pitch_deg": num(b.pitch[i] * DEG),
-                        "heading_deg": num(b.heading[i] * DEG),
+                        "roll_deg": num(b.roll[i] * DEG_PER_RAD), "pitch_deg": num(b.pitch[i] * DEG_PER_RAD),
+                        "heading_deg": num(b.heading[i] * DEG_PER_RAD),
                         "rate_b_deg_s": [num(rate[0]), num(rate[1]), num(rate[2])],
                         "heave_m": num(b.heave[i], 4), "heave_rate_m_s": num(b.heave_rate[i], 4),
                         "status": b.status[i]})
@@ -416,9 +415,10 @@ class ZenohLink:
         out = []
         for i in idx.tolist():
             self._seq["nav"] += 1
-            v, sig = b.vel_n[i], b.sigma_att[i] * DEG
+            v, sig = b.vel_n[i], b.sigma_att[i] * DEG_PER_RAD
             out.append({"v": PAYLOAD_VERSION, **self._ids, "seq": self._seq["nav"], **self._times(item, b, i),
-                        "lat_deg": num(b.lat[i] * DEG, 9), "lon_deg": num(b.lon[i] * DEG, 9), "h_m": num(b.h[i], 3),
+                        "lat_deg": num(b.lat[i] * DEG_PER_RAD, 9), "lon_deg": num(b.lon[i] * DEG_PER_RAD, 9),
+                        "h_m": num(b.h[i], 3),
                         "vel_ned_m_s": [num(v[0], 3), num(v[1], 3), num(v[2], 3)],
                         "sigma_horizontal_m": num(b.sigma_h[i], 3), "gga_quality": int(b.quality[i]),
                         "sigma_roll_deg": num(sig[0]), "sigma_pitch_deg": num(sig[1]),

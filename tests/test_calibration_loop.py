@@ -5,7 +5,6 @@ The simulator draws the raw sensor errors (0.2 deg/s bias with temperature terms
 from those parameters and loaded by the service must bring the attitude back to
 the accuracy of a factory-calibrated unit, and without it the attitude is poor.
 """
-import math
 
 import numpy as np
 

@@ -1,7 +1,5 @@
 """The command line end to end, in subprocesses, as a user runs it."""
 import json
-import math
-import os
 import subprocess
 import sys
 from pathlib import Path

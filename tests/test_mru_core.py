@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from seapath.fusion import earth, rotation as rot
+from seapath.fusion import DEG, earth, rotation as rot
 from seapath.fusion.calibration import ImuCalibration, MagCalibration, TriadCalibration, misalignment_angles, \
     misalignment_matrix
 from seapath.fusion.gyro_kf import GyroErrorKf, GyroKfNoise
@@ -18,7 +18,6 @@ from seapath.fusion.mru import Mru, MruConfig, NOMINAL
 from seapath.fusion.mru_measurements import TiltNoise
 from seapath.fusion.types import Heading, SpeedLog
 
-DEG = math.pi / 180
 LAT = 63.4 * DEG
 
 

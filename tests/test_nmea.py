@@ -8,7 +8,7 @@ import random
 import pynmea2
 import pytest
 
-from seapath.io import nmea
+from seapath.io import nmea, psxn
 from seapath.io.nmea import KNOT_MPS, NmeaDecimals, checksum, sentence
 from seapath.io.nmea_in import NmeaDecoder
 from seapath.io.nmea_records import Decoded
@@ -40,10 +40,10 @@ GOLDEN = {
     "zda": (lambda: nmea.encode_zda(UTC), "$INZDA,123456.00,14,05,2024,00,00*75"),
     "gst": (lambda: nmea.encode_gst(UTC, 0.80, 0.60, 0.40, R(35.0), 0.50, 0.45, 0.90),
             "$INGST,123456.00,0.80,0.60,0.40,35.0,0.50,0.45,0.90*71"),
-    "psxn20": (lambda: nmea.encode_psxn20(0, 0, 0, 0), "$PSXN,20,0,0,0,0*3B"),
-    "psxn23": (lambda: nmea.encode_psxn23(ROLL, PITCH, HEADING, HEAVE_DOWN),
+    "psxn20": (lambda: psxn.encode_psxn20(0, 0, 0, 0), "$PSXN,20,0,0,0,0*3B"),
+    "psxn23": (lambda: psxn.encode_psxn23(ROLL, PITCH, HEADING, HEAVE_DOWN),
                "$PSXN,23,2.50,-1.25,123.45,0.32*14"),
-    "psxn24": (lambda: nmea.encode_psxn24(R(0.50), R(-0.20), R(0.21), 0.05),
+    "psxn24": (lambda: psxn.encode_psxn24(R(0.50), R(-0.20), R(0.21), 0.05),
                "$PSXN,24,0.50,-0.20,0.21,0.05*13"),
     "vbw": (lambda: nmea.encode_vbw(10.20 * KNOT_MPS, -0.30 * KNOT_MPS, True,
                                     10.45 * KNOT_MPS, -0.40 * KNOT_MPS, True),
@@ -125,7 +125,7 @@ def test_rounding_carries() -> None:
     fields = nmea.encode_rmc(midnight, LAT, LON, SOG, COG, True).split(",")
     assert (fields[1], fields[9]) == ("000000.00", "150524")
     assert nmea.encode_hdt(R(359.996)) == sentence("INHDT,0.00,T")
-    assert nmea.encode_psxn23(R(-0.001), 0.0, 0.0, -0.001) == sentence("PSXN,23,0.00,0.00,0.00,0.00")
+    assert psxn.encode_psxn23(R(-0.001), 0.0, 0.0, -0.001) == sentence("PSXN,23,0.00,0.00,0.00,0.00")
 
 
 def test_decimals_are_parameters() -> None:
@@ -142,9 +142,9 @@ def test_signs_and_invalid_forms() -> None:
     assert nmea.encode_vbw(NAN, NAN, False) == sentence("VDVBW,,,V,,,V,,V,,V")
     assert nmea.encode_rmc(UTC, LAT, LON, SOG, COG, True, nav_status=None).count(",") == 12   # 2.3 form
     assert nmea.encode_gga(UTC, LAT, LON, 1.0, 2.0, 0, 7, 1.1).split(",")[2:7] == ["", "", "", "", "0"]
-    assert nmea.encode_psxn23(NAN, NAN, NAN, NAN) == sentence("PSXN,23,,,,")
+    assert psxn.encode_psxn23(NAN, NAN, NAN, NAN) == sentence("PSXN,23,,,,")
     with pytest.raises(ValueError):
-        nmea.encode_psxn20(0, 3, 0, 0)
+        psxn.encode_psxn20(0, 3, 0, 0)
     with pytest.raises(ValueError):
         nmea.encode_hdt(HEADING, talker="I*")
 

@@ -12,7 +12,6 @@ import math
 from dataclasses import replace
 
 import numpy as np
-import pytest
 
 from seapath.fusion import plausible
 from seapath.fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading, SpeedLog

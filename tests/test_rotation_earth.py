@@ -4,9 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from seapath.fusion import earth, rotation as rot
+from seapath.fusion import DEG, earth, rotation as rot
 
-DEG = math.pi / 180
 
 
 def test_euler_dcm_quat_round_trip():

@@ -1,6 +1,5 @@
 """The GNSS smoother in the processor: convergence, outliers, outage, the process link."""
 import math
-import time
 
 import numpy as np
 import pytest

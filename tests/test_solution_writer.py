@@ -17,8 +17,8 @@ import numpy as np
 from seapath.fusion.lever import POINT_QUANTITIES, MotionBlock, point_columns
 from seapath.processor import SolutionBlock
 from seapath.solution import _FORMATS, _POINT_FORMATS, BASE_COLUMNS, MOTION_COLUMNS, SolutionWriter, motion_header
+from seapath.io.codec import DEG_PER_RAD
 
-DEG = 180.0 / math.pi
 NAMES = ("cg", "crane")
 
 
@@ -71,15 +71,16 @@ def field(fmt: str, x: float) -> str:
 
 def reference_lines(b: SolutionBlock, names: tuple[str, ...]) -> list[str]:
     """Row by row, field by field: the definition of the file."""
-    head = np.column_stack([b.t, b.lat * DEG, b.lon * DEG, b.h, b.vel_n, b.roll * DEG, b.pitch * DEG,
-                            b.heading * DEG, b.heave, b.heave_rate, b.sigma_att * DEG, b.sigma_h]).tolist()
+    d = DEG_PER_RAD
+    head = np.column_stack([b.t, b.lat * d, b.lon * d, b.h, b.vel_n, b.roll * d, b.pitch * d,
+                            b.heading * d, b.heave, b.heave_rate, b.sigma_att * d, b.sigma_h]).tolist()
     health = b.health if b.health is not None else [""] * b.t.size
     n_motion = len(MOTION_COLUMNS) + len(names) * len(POINT_QUANTITIES)
     tails = [[""] * n_motion] * b.t.size
     if b.motion is not None:
         cols = [(np.asarray(getattr(b.motion, c), dtype=float), fmt) for c, fmt in MOTION_COLUMNS]
         per_point = point_columns(b.motion)
-        cols += [(per_point[f"{p}_{q}"] * (DEG if q in ("lat", "lon") else 1.0), _POINT_FORMATS[q])
+        cols += [(per_point[f"{p}_{q}"] * (DEG_PER_RAD if q in ("lat", "lon") else 1.0), _POINT_FORMATS[q])
                  for p in names for q in POINT_QUANTITIES]
         tails = [[field(fmt, float(c[i])) for c, fmt in cols] for i in range(b.t.size)]
     return [",".join([*(field(fmt, x) for fmt, x in zip(_FORMATS, row)), str(q), st, hs, *tail])

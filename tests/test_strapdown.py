@@ -2,7 +2,6 @@
 import math
 
 import numpy as np
-import pytest
 
 from seapath.fusion import rotation as rot
 from seapath.fusion import strapdown as sd

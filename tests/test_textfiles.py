@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from seapath.errors import InputFormatError, SeapathError
+from seapath.io.errors import InputFormatError
 from seapath.fusion.types import GnssFix, GnssVelocity, ImuSample
 from seapath.io.nmea import encode_gga, encode_hdt, encode_vtg
 from seapath.io.nmea_in import NmeaDecoder
@@ -31,7 +31,7 @@ def write(tmp_path: Path, text: str, name: str = "f.txt") -> Path:
 def error_of(reader, path: Path) -> InputFormatError:
     with pytest.raises(InputFormatError) as info:
         reader(path)
-    assert isinstance(info.value, SeapathError)
+    assert isinstance(info.value, ValueError)
     assert info.value.source == str(path)
     assert str(info.value).startswith(f"{path}:{info.value.line}: ")
     return info.value

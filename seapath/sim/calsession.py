@@ -31,8 +31,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from seapath.calibrate import DEG, FACES, CalibrationPlan, Segment, SessionInfo, plan_segments, schedule_text
-from seapath.fusion import earth, rotation
+from seapath.calplan import FACES, CalibrationPlan, Segment, SessionInfo, plan_segments, schedule_text
+from seapath.fusion import DEG, earth, rotation
 from seapath.sim.sensors import GRADES, G0, ImuErrorModel, ImuGrade, MagneticField, SensorTruth, TriadTruth, \
     draw_sensor_truth
 from seapath.sim.simulator import random_streams
