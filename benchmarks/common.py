@@ -35,7 +35,7 @@ class Run:
 def installation_config(scn: Scenario, **aiding: Any) -> config_mod.Config:
     """The configuration an installer would enter for the simulated vessel."""
     cfg = config_mod.Config()
-    vessel = replace(cfg.vessel, lever_arm_imu_to_cg_m=tuple(-x for x in scn.lever_cg_to_imu_b),
+    vessel = replace(cfg.vessel, lever_arm_imu_to_cg_m=tuple(scn.lever_imu_to_cg_b),
                      lever_arm_imu_to_antenna_m=tuple(scn.lever_imu_to_antenna_b),
                      initial_latitude_deg=scn.start_lat_deg)
     heading_sigma = scn.heading.sigma_deg if scn.heading is not None else cfg.aiding.heading_sigma_deg

@@ -183,7 +183,7 @@ def service_config(tmp: Path, imu_port: int, nmea_port: int, out_port: int, zeno
                     "telegrams": ["PSXN23", "PSXN20", "GGA", "HDT", "ZDA"],
                     "low_rate_telegrams": ["GGA", "HDT", "ZDA"], "low_rate_hz": 1.0}],
         "vessel": {"lever_arm_imu_to_antenna_m": list(scn.lever_imu_to_antenna_b),
-                   "lever_arm_imu_to_cg_m": [-x for x in scn.lever_cg_to_imu_b],
+                   "lever_arm_imu_to_cg_m": list(scn.lever_imu_to_cg_b),
                    "initial_latitude_deg": scn.start_lat_deg},
         "zenoh": {"enabled": zenoh, "listen_port": zenoh_port},
         "smoother": {"enabled": smoother},

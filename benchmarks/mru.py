@@ -106,7 +106,7 @@ def coning(duration: float = 120.0) -> dict:
     out = {}
     for label, lever in (("IMU at the CG", (0.0, 0.0, 0.0)),
                          ("IMU 5.9 m from the CG, lever arm configured", None)):
-        scn = override("coning") if lever is None else override("coning", lever_cg_to_imu_b=lever)
+        scn = override("coning") if lever is None else override("coning", lever_imu_to_cg_b=lever)
         r = run_scenario(scn, duration + 1.0, set())
         e = r.errors_deg()
         t = r.solution.t

@@ -71,7 +71,7 @@ class SimulatorSource:
     def adjust_config(self, cfg: Config) -> Config:
         """The simulated installation: lever arms, start latitude and geoid of the scenario."""
         s = self.scenario
-        vessel = replace(cfg.vessel, lever_arm_imu_to_cg_m=tuple(-x for x in s.lever_cg_to_imu_b),
+        vessel = replace(cfg.vessel, lever_arm_imu_to_cg_m=tuple(s.lever_imu_to_cg_b),
                          lever_arm_imu_to_antenna_m=tuple(s.lever_imu_to_antenna_b),
                          initial_latitude_deg=s.start_lat_deg)
         aiding = replace(cfg.aiding, geoid_separation_m=s.geoid_sep_m)

@@ -55,7 +55,7 @@ def daemon_config(tmp: Path, imu: dict, gnss_port: int, out_port: int, **health)
         "output": [{"kind": "udp", "address": "127.0.0.1", "port": out_port, "rate_hz": 50.0,
                     "telegrams": ["PSXN20", "PSXN23", "GGA"], "low_rate_telegrams": ["GGA"], "low_rate_hz": 5.0}],
         "vessel": {"lever_arm_imu_to_antenna_m": list(scn.lever_imu_to_antenna_b),
-                   "lever_arm_imu_to_cg_m": [-x for x in scn.lever_cg_to_imu_b],
+                   "lever_arm_imu_to_cg_m": list(scn.lever_imu_to_cg_b),
                    "initial_latitude_deg": scn.start_lat_deg},
         "mru": {"level_time_s": 1.0},
         "health": health,

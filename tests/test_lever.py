@@ -40,14 +40,14 @@ def _terms(tr: TruthBlock, r: tuple[float, float, float]):
 
 def test_heave_at_the_cg_from_the_imu_heave_matches_truth(rough):
     _, tr, scn = rough
-    disp, _, _, _ = _terms(tr, tuple(-x for x in scn.lever_cg_to_imu_b))
+    disp, _, _, _ = _terms(tr, tuple(scn.lever_imu_to_cg_b))
     assert np.max(np.abs(np.degrees(tr.euler[:, :2]))) > 3.0          # a real test of the rotation
     assert np.max(np.abs(tr.heave + disp[:, 0, 2] - tr.heave_cg)) < 1e-9
 
 
 def test_position_of_the_cg_matches_truth(rough):
     _, tr, scn = rough
-    _, _, off_n, _ = _terms(tr, tuple(-x for x in scn.lever_cg_to_imu_b))
+    _, _, off_n, _ = _terms(tr, tuple(scn.lever_imu_to_cg_b))
     lat, lon, h = place(tr.lat, tr.lon, tr.h, off_n)
     assert np.max(np.abs(lat[:, 0] - tr.lat_cg)) * 6.4e6 < 1e-6
     assert np.max(np.abs(lon[:, 0] - tr.lon_cg)) * 6.4e6 < 1e-6
@@ -57,7 +57,7 @@ def test_position_of_the_cg_matches_truth(rough):
 def test_heave_and_velocity_at_a_point_20_m_away_match_the_simulators_rigid_body(rough):
     sim, tr, scn = rough
     kin = sim.motion.evaluate(tr.t)
-    cg_to_point = np.asarray(scn.lever_cg_to_imu_b) + np.asarray(R_20M)
+    cg_to_point = np.asarray(R_20M) - np.asarray(scn.lever_imu_to_cg_b)
     truth = point_motion(kin, cg_to_point)
     heave_truth = kin.heave + truth.offset_n[:, 2] - cg_to_point[2]
     disp, vel_lv, _, vel_n = _terms(tr, R_20M)
@@ -102,7 +102,7 @@ def test_processor_outputs_at_the_cg_and_a_monitoring_point(tmp_path):
     scn = override("dp", imu_grade="ideal", gyrocompass=None, motion__sea=SeaState(hs_m=2.0, tp_s=7.0))
     cfg = config_mod.Config()
     cfg = dataclasses.replace(
-        cfg, vessel=dataclasses.replace(cfg.vessel, lever_arm_imu_to_cg_m=tuple(-x for x in scn.lever_cg_to_imu_b),
+        cfg, vessel=dataclasses.replace(cfg.vessel, lever_arm_imu_to_cg_m=tuple(scn.lever_imu_to_cg_b),
                                         initial_latitude_deg=scn.start_lat_deg),
         heave=dataclasses.replace(cfg.heave, period_s=10.0, delayed_heave_delay_s=60.0),
         monitoring_point=(MonitoringPointSection("crane", R_20M),))

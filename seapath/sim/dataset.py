@@ -107,7 +107,7 @@ def _metadata(sim: LiveSimulator, duration_s: float) -> dict[str, object]:
     return {
         "scenario": scn.to_dict(), "name": scn.name, "seed": sim.seed, "duration_s": duration_s,
         "imu_rate_hz": scn.imu_rate_hz, "t0_s": scn.t0_s,
-        "lever_cg_to_imu_b": list(scn.lever_cg_to_imu_b),
+        "lever_imu_to_cg_b": list(scn.lever_imu_to_cg_b),
         "lever_imu_to_antenna_b": list(scn.lever_imu_to_antenna_b),
         "lever_cg_to_antenna_b": list(scn.lever_cg_to_antenna_b),
         "utc_epoch": scn.utc_epoch, "utc_epoch_s": scn.utc_epoch_s, "geoid_sep_m": scn.geoid_sep_m,

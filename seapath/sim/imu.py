@@ -1,7 +1,7 @@
 """Exact IMU increments and the integrated trajectory on a rotating WGS84 Earth.
 
 Problem: from the analytic vessel motion (:mod:`seapath.sim.motion`), produce
-what a perfect integrating IMU at the lever arm ``lever_cg_to_imu_b`` outputs,
+what a perfect integrating IMU away from the CG (``lever_imu_to_cg_b``) outputs,
 block by block for an unbounded run, together with the truth it must match.
 
 Equations (NED ``n``, FRD ``b``, :mod:`seapath.fusion` conventions):
@@ -118,11 +118,11 @@ class ImuTruthGenerator:
     latitude and longitude) carries across calls, so block sizes do not matter.
     """
 
-    def __init__(self, motion: VesselMotion, lever_cg_to_imu_b: ArrayLike, rate_hz: float,
+    def __init__(self, motion: VesselMotion, lever_imu_to_cg_b: ArrayLike, rate_hz: float,
                  start_lla: tuple[float, float, float], t0_s: float = 0.0,
                  n_nodes: int = 5, n_sub: int = 1):
         self.motion = motion
-        self.lever_b = np.asarray(lever_cg_to_imu_b, dtype=float).reshape(3)
+        self.lever_b = -np.asarray(lever_imu_to_cg_b, dtype=float).reshape(3)     # the motion is the CG's: CG to IMU
         self.rate_hz = float(rate_hz)
         self.dt = 1.0 / self.rate_hz
         self.t0_s = float(t0_s)

@@ -36,7 +36,7 @@ class Scenario:
     imu_rate_hz: float = 200.0
     duration_s: float = 600.0
     seed: int = 1
-    lever_cg_to_imu_b: Vec3 = (5.0, 1.0, -3.0)
+    lever_imu_to_cg_b: Vec3 = (-5.0, -1.0, 3.0)      # IMU to the vessel's CG, as [vessel] lever_arm_imu_to_cg_m
     lever_imu_to_antenna_b: Vec3 = (-10.0, 2.0, -15.0)
     gnss: GnssSpec | None = field(default_factory=GnssSpec)
     heading: HeadingSpec | None = field(default_factory=HeadingSpec)
@@ -62,7 +62,7 @@ class Scenario:
     @property
     def lever_cg_to_antenna_b(self) -> Vec3:
         """CG to GNSS antenna [m, body]."""
-        return tuple(a + b for a, b in zip(self.lever_cg_to_imu_b, self.lever_imu_to_antenna_b))  # type: ignore[return-value]
+        return tuple(a - c for a, c in zip(self.lever_imu_to_antenna_b, self.lever_imu_to_cg_b))  # type: ignore[return-value]
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly nested dictionary of every parameter."""
@@ -117,7 +117,7 @@ _FASTCRAFT = Scenario(
                             linear_freq_hz=23.0, linear_accel_mps2=(0.3, 0.3, 0.5))),
     gnss=GnssSpec(rate_hz=10.0),
     heading=HeadingSpec(rate_hz=10.0),
-    lever_cg_to_imu_b=(2.0, 0.5, -1.5),
+    lever_imu_to_cg_b=(-2.0, -0.5, 1.5),
     lever_imu_to_antenna_b=(-4.0, 1.0, -4.0),
 )
 

@@ -96,7 +96,7 @@ class LiveSimulator:
         rngs = random_streams(self.seed)
         self.motion = VesselMotion(scn.motion, rngs["waves"])
         start = (np.radians(scn.start_lat_deg), np.radians(scn.start_lon_deg), scn.start_h_m)
-        self.imu = ImuTruthGenerator(self.motion, scn.lever_cg_to_imu_b, scn.imu_rate_hz, start, scn.t0_s)
+        self.imu = ImuTruthGenerator(self.motion, scn.lever_imu_to_cg_b, scn.imu_rate_hz, start, scn.t0_s)
         self.sensor_truth: SensorTruth = draw_sensor_truth(scn.imu_grade, rngs["sensor_truth"])
         self.errors = ImuErrorModel(scn.imu_grade, self.sensor_truth, scn.imu_rate_hz, scn.magnetic, rngs)
         self.gnss = GnssModel(scn.gnss, rngs) if scn.gnss else None
