@@ -51,7 +51,8 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Mapping
 
-ALIGNING, NOMINAL, DEGRADED = "ALIGNING", "NOMINAL", "DEGRADED"
+from .types import Health
+
 KINDS = (("fixes", "fixes"), ("velocities", "velocities"), ("headings", "headings"))
 
 
@@ -91,7 +92,7 @@ class IntegrityMonitor:
         self._vel_window: deque[tuple[float, float, float]] = deque()
         self._excitation = 0.0                             # largest change of it since [m/s]
         self._heading_sigma = math.inf
-        self.state, self.reason = ALIGNING, "no smoother estimate yet"
+        self.state, self.reason = Health.ALIGNING, "no smoother estimate yet"
         self.heading_observable = True     # False while heading is found unobservable (no heading sensor)
         self.heading_aided = False         # heading measurements accepted in the last heading_aided_s
         self._headings_accepted = 0.0
@@ -172,7 +173,7 @@ class IntegrityMonitor:
         self._heading_sigma = math.inf
 
     # ---------------------------------------------------------------- verdict
-    def evaluate(self, t: float) -> tuple[str, str]:
+    def evaluate(self, t: float) -> tuple[Health, str]:
         """(state, reason) at sensor time ``t``: ALIGNING before the first warm estimate, else
         NOMINAL or DEGRADED with the first reason found."""
         self.heading_aided = t - self._t_heading < self.cfg.heading_aided_s
@@ -181,49 +182,49 @@ class IntegrityMonitor:
         self.state, self.reason = state, reason
         return state, reason
 
-    def _classify(self, t: float) -> tuple[str, str]:
+    def _classify(self, t: float) -> tuple[Health, str]:
         c = self.cfg
         if not math.isfinite(self.t_estimate):
             if t - self.t_first_fix > c.stale_s:
-                return DEGRADED, f"fixes for {t - self.t_first_fix:.1f} s and no smoother estimate"
-            return ALIGNING, "no smoother estimate yet"
+                return Health.DEGRADED, f"fixes for {t - self.t_first_fix:.1f} s and no smoother estimate"
+            return Health.ALIGNING, "no smoother estimate yet"
         if self.t_fix - self.t_estimate > c.stale_s and t - self.t_fix < c.stale_s:
-            return DEGRADED, f"no smoother estimate for {self.t_fix - self.t_estimate:.1f} s while fixes arrive"
+            return Health.DEGRADED, f"no smoother estimate for {self.t_fix - self.t_estimate:.1f} s while fixes arrive"
         if not self._warm:
-            return (ALIGNING, "smoother warming up") if not math.isfinite(self._t_restart) else (
-                DEGRADED, f"smoother warming up after: {self._restart_why}")
+            return (Health.ALIGNING, "smoother warming up") if not math.isfinite(self._t_restart) else (
+                Health.DEGRADED, f"smoother warming up after: {self._restart_why}")
         if t - self._t_restart < c.restart_hold_s:
-            return DEGRADED, f"re-converging ({t - self._t_restart:.0f} of {c.restart_hold_s:.0f} s) after: " \
+            return Health.DEGRADED, f"re-converging ({t - self._t_restart:.0f} of {c.restart_hold_s:.0f} s) after: " \
                              f"{self._restart_why}"
         last = self._last
         # the move test (lever_moved) holds only with the heading observable; without, the heading's
         # own verdict below speaks for the solution
         if last.get("lever_disagrees", 0.0) or (last.get("lever_moved", 0.0) and self.heading_observable):
-            return DEGRADED, f"the configured antenna lever arm disagrees with the data: estimated " \
+            return Health.DEGRADED, f"the configured antenna lever arm disagrees with the data: estimated " \
                              f"({last['lever_x']:.2f}, {last['lever_y']:.2f}, {last['lever_z']:.2f}) m " \
                              f"+- {last['lever_sigma']:.2f} m"
         if not last.get("lever_known", 1.0):
-            return DEGRADED, f"antenna lever arm not configured: being estimated (1-sigma " \
+            return Health.DEGRADED, f"antenna lever arm not configured: being estimated (1-sigma " \
                              f"{last.get('lever_sigma', math.inf):.2f} m)"
         d = self._window
         seen = d.get("dof_fixes", 0.0) + d.get("dof_velocities", 0.0)
         if seen < c.min_dof:
             why = f"checking the smoother's consistency ({seen:.0f} of {c.min_dof} degrees of freedom)"
-            return (ALIGNING, why) if not math.isfinite(self._t_restart) else (DEGRADED, why)
+            return (Health.ALIGNING, why) if not math.isfinite(self._t_restart) else (Health.DEGRADED, why)
         for kind, label in KINDS:
             n, rej = d.get(kind, 0.0), d.get(f"{kind}_rejected", 0.0)
             if n >= c.min_count and (n - rej) < c.min_accepted * n:
-                return DEGRADED, f"{rej:.0f} of {n:.0f} GNSS {label} rejected in {c.window_s:.0f} s"
+                return Health.DEGRADED, f"{rej:.0f} of {n:.0f} GNSS {label} rejected in {c.window_s:.0f} s"
         for kind, label in KINDS:
             dof, nis = d.get(f"dof_{kind}", 0.0), d.get(f"nis_{kind}", 0.0)
             if dof >= c.min_dof and nis > c.max_nis * dof:
-                return DEGRADED, f"GNSS {label} inconsistent with the IMU (mean NIS {nis / dof:.1f} per " \
+                return Health.DEGRADED, f"GNSS {label} inconsistent with the IMU (mean NIS {nis / dof:.1f} per " \
                                  f"degree of freedom in {c.window_s:.0f} s)"
         if not self.heading_aided:
             if not self.heading_observable:
-                return DEGRADED, f"heading not observable without a heading sensor until the ship turns or " \
+                return Health.DEGRADED, f"heading not observable without a heading sensor until the ship turns or " \
                                  f"changes speed (velocity change {self._excitation:.1f} of " \
                                  f"{c.heading_excitation_mps:.1f} m/s)"
             if not self._heading_sigma < c.heading_sigma_max_rad:
-                return DEGRADED, f"GNSS-only heading sigma {math.degrees(self._heading_sigma):.2f} deg"
-        return NOMINAL, "consistent"
+                return Health.DEGRADED, f"GNSS-only heading sigma {math.degrees(self._heading_sigma):.2f} deg"
+        return Health.NOMINAL, "consistent"

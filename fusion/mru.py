@@ -45,13 +45,13 @@ from . import DEG, earth
 from .calibration import ImuCalibration
 from .gyro_kf import GyroErrorKf, GyroKfNoise
 from .mru_block import BlockBuilder, MruBlock
-from .mru_measurements import ALIGNING, NOMINAL, Block12Measurements, TiltNoise, _wrap
+from .mru_measurements import Block12Measurements, TiltNoise, _wrap
 from .mru_run import PlainRun
 from .rotation import quat_to_dcm_point
 from .speedlog import SpeedLogState
 from .strapdown import (Quat, Vec, cross, euler_to_quat, exp_series, qmul, qnormalize, quat_to_euler, rotate,
                         strapdown_step)
-from .types import CourseOverGround, Heading, SpeedLog
+from .types import CourseOverGround, Heading, SpeedLog, Status
 
 Array = NDArray[np.float64]
 
@@ -115,7 +115,7 @@ class Mru(PlainRun, Block12Measurements):
 
     def __init__(self, cfg: MruConfig) -> None:
         self.cfg = cfg
-        self.status = ALIGNING
+        self.status = Status.ALIGNING
         self.aligned_at: float | None = None
         self.t0: float | None = None
         self.t_prev: float | None = None

@@ -14,10 +14,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-Array = NDArray[np.float64]
+from .types import Status
 
-ALIGNING = "ALIGNING"
-NOMINAL = "NOMINAL"
+Array = NDArray[np.float64]
 
 
 def _wrap(a: float) -> float:
@@ -122,7 +121,7 @@ class Block12Measurements:
         r = np.maximum(self.tilt_noise.update(z, p, self.cfg.tilt_sigma0_rad**2),
                        self.cfg.tilt_noise_floor_rad**2) + unmodelled_rad**2
         R = np.diag(r)
-        if self.status == NOMINAL:
+        if self.status == Status.NOMINAL:
             nis = (z - self.kf.x[0:2]) ** 2 / np.array([self.kf.innovation_variance(i, r[i]) for i in (0, 1)])
             if np.any(nis > self.cfg.gate_sigma**2):
                 self.counters["tilt_rejected"] += 1
@@ -140,13 +139,13 @@ class Block12Measurements:
         self._heading_sum, self._heading_n = 0.0, 0
         if z is None or r is None:
             return
-        if self.status == NOMINAL and z**2 > self.cfg.gate_sigma**2 * self.kf.innovation_variance(2, r):
+        if self.status == Status.NOMINAL and z**2 > self.cfg.gate_sigma**2 * self.kf.innovation_variance(2, r):
             self.counters["heading_rejected"] += 1
             return
         self.last_nis[2] = self.kf.update(np.array([z]), np.array([2]), np.array([[r]]))[0]
 
     def _check_aligned(self, t: float) -> None:
-        if self.status == NOMINAL:
+        if self.status == Status.NOMINAL:
             return
         sig = self.kf.sigma_attitude
         heading_ok = (not self._heading_aided()) or sig[2] < self.cfg.aligned_heading_sigma_rad
@@ -154,7 +153,7 @@ class Block12Measurements:
         # the GNSS smoother's (external, block 12 reset to it) on the smoother's data
         measured = self.tilt_noise.measured or t <= self.external_until
         if max(sig[0], sig[1]) < self.cfg.aligned_tilt_sigma_rad and heading_ok and measured:
-            self.status = NOMINAL
+            self.status = Status.NOMINAL
             self.aligned_at = t
 
     def _heading_aided(self) -> bool:

@@ -8,10 +8,33 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 
 NAN = math.nan
+
+
+class Status(StrEnum):
+    """The MRU core's alignment (:mod:`seapath.fusion.mru`): levelling on gravity, then aligning
+    until its sigmas are below the configured limits, then aligned. Written as the ``status``
+    column of the solution and on zenoh; a ``str``, so it prints and compares as its name."""
+
+    LEVELLING = "LEVELLING"
+    ALIGNING = "ALIGNING"
+    NOMINAL = "NOMINAL"
+
+
+class Health(StrEnum):
+    """A health verdict: of a sensor or of the solution (:mod:`seapath.health`), and the
+    estimator's own consistency (:mod:`seapath.fusion.integrity`, which uses ALIGNING,
+    NOMINAL and DEGRADED). Written as the ``health`` column and on zenoh."""
+
+    ABSENT = "ABSENT"
+    ALIGNING = "ALIGNING"
+    NOMINAL = "NOMINAL"
+    DEGRADED = "DEGRADED"
+    INVALID = "INVALID"
 
 
 def _vec(x) -> np.ndarray:

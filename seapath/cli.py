@@ -83,7 +83,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--gnss", help="GNSS position file")
     rp.add_argument("--gnss-vel", help="GNSS velocity file")
     rp.add_argument("--lever-arm-antenna", type=_triple, help="IMU to GNSS antenna, body FRD, metres: X,Y,Z")
-    rp.add_argument("--aiding", type=_aiding, help="gnss,heading,speedlog,magnetic or none (default: all provided)")
+    rp.add_argument("--aiding", type=_aiding, help="gnss,heading,speedlog,magnetometer or none (default: all provided)")
     rp.add_argument("--config", help="TOML configuration file")
     rp.add_argument("--solution", required=True, help="output solution CSV")
     rp.add_argument("--no-progress", action="store_true", help="no progress bar")

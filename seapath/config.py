@@ -10,6 +10,7 @@ overrides any subset of them.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import os
 import tomllib
@@ -24,6 +25,9 @@ from .fusion.lever import MotionConfig
 from .fusion.mru import MruConfig
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+# keys renamed since they were first written: old files and recordings still load (with a warning)
+RENAMED = {("aiding", "magnetic"): "magnetometer"}
+log = logging.getLogger(__name__)
 
 
 def _key(default: Any, lo: float | None = None, hi: float | None = None, choices: tuple | None = None,
@@ -81,7 +85,7 @@ class AidingSection:
     gnss: bool = _key(True)
     heading: bool = _key(True)
     speedlog: bool = _key(True)
-    magnetic: bool = _key(True)
+    magnetometer: bool = _key(True)
     heading_sigma_deg: float = _key(0.2, 0.001, 30.0, doc="external heading noise when the sentence has none")
     magnetic_sigma_deg: float = _key(1.0, 0.01, 90.0)
     magnetic_variation_deg: float = _key(math.nan, -180.0, 180.0, doc="east positive; nan: magnetometer unused")
@@ -364,6 +368,9 @@ def _section(name: str, table: Any, cls: type) -> Any:
     hints = get_type_hints(cls)
     values = {}
     for key, value in table.items():
+        if (name, key) in RENAMED and RENAMED[name, key] not in table:
+            log.warning("[%s] %s: renamed %s; read as that", name, key, RENAMED[name, key])
+            key = RENAMED[name, key]
         if key not in fields:
             raise ConfigError(f"[{name}] {key}: unknown key (known: {', '.join(fields)})")
         values[key] = _convert(name, key, value, fields[key], hints[key])
@@ -470,7 +477,7 @@ def mru_config(cfg: Config, calibration: Any = None) -> Any:
         magnetic_sigma_rad=aid.magnetic_sigma_deg * DEG,
         magnetic_variation_rad=aid.magnetic_variation_deg * DEG,
         use_heading=aid.heading,
-        use_magnetometer=aid.magnetic,
+        use_magnetometer=aid.magnetometer,
         use_speedlog=aid.speedlog,
         aligned_tilt_sigma_rad=mru.aligned_tilt_sigma_deg * DEG,
         aligned_heading_sigma_rad=mru.aligned_heading_sigma_deg * DEG,

@@ -49,6 +49,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from . import calfile, config as config_mod, health as health_mod
+from .fusion.types import Health
 from .health import SolutionHealth
 from .io.codec import DEG_PER_RAD
 from .io.inputs import InputPipeline
@@ -58,8 +59,7 @@ from .processor import Processor, Snapshot, SolutionBlock
 from .recording import NavStepper, build_health, gnss_inputs, input_specs
 from .scheduling import RealtimeThreads, WakeLatency
 from .solution import DelayedWriter, SolutionWriter, delayed_path
-from .sources import LiveSource, SimulatorSource, SourceBlock
-from .sources import make_reader
+from .sources import LiveSource, SimulatorSource, SourceBlock, make_reader
 from .zenoh_link import ZenohLink, check_zenoh
 
 log = logging.getLogger(__name__)
@@ -488,12 +488,12 @@ class _Loop:
     def _publish(self, s: Snapshot, block: SourceBlock, have_imu: bool) -> None:
         bias = tuple(getattr(self.proc.mru, "bias_b", (math.nan,) * 3))
         health = self.d.apply_health(s)
-        if health == health_mod.INVALID and math.isfinite(self._wall_last_imu):
+        if health == Health.INVALID and math.isfinite(self._wall_last_imu):
             # no IMU: the outputs say so at their rates, on the wall clock from the last sample
             stale = dataclasses.replace(s, t=s.t + (time.monotonic() - self._wall_last_imu))
             self.publisher.publish(stale, bias)
             return
-        if health in (health_mod.INVALID, health_mod.ABSENT) and self.source.live and not math.isfinite(s.t):
+        if health in (Health.INVALID, Health.ABSENT) and self.source.live and not math.isfinite(s.t):
             # no IMU sample ever: the invalid forms all the same, on the wall clock from the start
             # (the bridge must see "invalid", not silence, as on an IMU loss)
             self.publisher.publish(dataclasses.replace(s, t=time.monotonic() - self._wall_start), bias)

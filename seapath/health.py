@@ -38,12 +38,11 @@ from dataclasses import dataclass
 from typing import Any, Callable, Iterable
 
 from .config import ConfigError
-from .fusion.types import GnssFix, Heading, SpeedLog
+from .fusion.types import GnssFix, Health, Heading, SpeedLog, Status
 
 log = logging.getLogger(__name__)
 
-ABSENT, ALIGNING, NOMINAL, DEGRADED, INVALID = "ABSENT", "ALIGNING", "NOMINAL", "DEGRADED", "INVALID"
-STATES = (ABSENT, ALIGNING, NOMINAL, DEGRADED, INVALID)
+STATES = tuple(Health)     # in order of severity
 Clock = Callable[[], float]
 
 
@@ -73,7 +72,7 @@ class SensorHealth:
 
     def __init__(self, name: str, rule: SensorRule) -> None:
         self.name, self.rule = name, rule
-        self.state, self.reason = ABSENT, "nothing received"
+        self.state, self.reason = Health.ABSENT, "nothing received"
         self.t_good = -math.inf
         self.n_good = self.n_bad = 0
         self.transitions = 0
@@ -97,32 +96,34 @@ class SensorHealth:
         """A consumer finds the data wrong (e.g. rejected by the smoother): DEGRADED for ``hold_s``."""
         self._complaint = (now + hold_s, reason)
 
-    def evaluate(self, now: float) -> str:
+    def evaluate(self, now: float) -> Health:
         state, reason = self._classify(now)
         if state != self.state:
-            level = logging.INFO if STATES.index(state) <= STATES.index(NOMINAL) else logging.WARNING
+            level = logging.INFO if STATES.index(state) <= STATES.index(Health.NOMINAL) else logging.WARNING
             log.log(level, "health: %s %s -> %s (%s)", self.name, self.state, state, reason)
             self.transitions += 1
         self.state, self.reason = state, reason
         return state
 
-    def _classify(self, now: float) -> tuple[str, str]:
+    def _classify(self, now: float) -> tuple[Health, str]:
         rule = self.rule
         if self.n_good == 0:
-            return (INVALID, f"{self.n_bad} messages, none valid") if self.n_bad else (ABSENT, "nothing received")
+            if self.n_bad:
+                return Health.INVALID, f"{self.n_bad} messages, none valid"
+            return Health.ABSENT, "nothing received"
         age = now - self.t_good
         if age > rule.invalid_after_s:
-            return INVALID, f"no valid data for {age:.3f} s"
+            return Health.INVALID, f"no valid data for {age:.3f} s"
         if self.n_good < rule.warmup:
-            return ALIGNING, f"{self.n_good} of {rule.warmup} messages"
+            return Health.ALIGNING, f"{self.n_good} of {rule.warmup} messages"
         if age > rule.degraded_after_s:
-            return DEGRADED, f"late: last valid data {age:.3f} s ago"
+            return Health.DEGRADED, f"late: last valid data {age:.3f} s ago"
         rejected = self._recent.count(False)
         if self._recent and rejected > rule.max_reject_fraction * len(self._recent):
-            return DEGRADED, f"{rejected} of the last {len(self._recent)} messages rejected"
+            return Health.DEGRADED, f"{rejected} of the last {len(self._recent)} messages rejected"
         if self._complaint is not None and now < self._complaint[0]:
-            return DEGRADED, self._complaint[1]
-        return NOMINAL, "valid data"
+            return Health.DEGRADED, self._complaint[1]
+        return Health.NOMINAL, "valid data"
 
 
 class SolutionHealth:
@@ -133,10 +134,11 @@ class SolutionHealth:
         self.imu = imu
         self.aiding = list(aiding)
         self.sensors = {s.name: s for s in [imu, *self.aiding]}
-        self.state, self.reason = ABSENT, "no IMU data"
+        self.state, self.reason = Health.ABSENT, "no IMU data"
         self.transitions = 0
 
-    def evaluate(self, attitude_status: str, integrity: str = NOMINAL, integrity_reason: str = "") -> str:
+    def evaluate(self, attitude_status: Status, integrity: Health = Health.NOMINAL,
+                 integrity_reason: str = "") -> Health:
         """Re-evaluate every sensor at the clock's time, then the solution; returns its state.
 
         ``integrity``: the estimator's own verdict on its stated accuracy (:mod:`seapath.fusion.integrity`):
@@ -146,28 +148,28 @@ class SolutionHealth:
         for s in self.sensors.values():
             s.evaluate(now)
         state, reason = self._classify(attitude_status)
-        if state == NOMINAL and integrity != NOMINAL:
-            state = ALIGNING if integrity == ALIGNING else DEGRADED
+        if state == Health.NOMINAL and integrity != Health.NOMINAL:
+            state = Health.ALIGNING if integrity == Health.ALIGNING else Health.DEGRADED
             reason = f"integrity: {integrity_reason or integrity}"
         if state != self.state:
-            level = logging.INFO if state in (ALIGNING, NOMINAL) else logging.WARNING
+            level = logging.INFO if state in (Health.ALIGNING, Health.NOMINAL) else logging.WARNING
             log.log(level, "health: solution %s -> %s (%s)", self.state, state, reason)
             self.transitions += 1
         self.state, self.reason = state, reason
         return state
 
-    def _classify(self, attitude_status: str) -> tuple[str, str]:
+    def _classify(self, attitude_status: Status) -> tuple[Health, str]:
         imu = self.imu
-        if imu.state == ABSENT:
-            return ABSENT, "no IMU data"
-        if imu.state == INVALID:
-            return INVALID, f"IMU: {imu.reason}"
-        if attitude_status != NOMINAL:
-            return ALIGNING, f"attitude {attitude_status}"
-        bad = [f"{s.name} {s.state}: {s.reason}" for s in self.sensors.values() if s.state != NOMINAL]
+        if imu.state == Health.ABSENT:
+            return Health.ABSENT, "no IMU data"
+        if imu.state == Health.INVALID:
+            return Health.INVALID, f"IMU: {imu.reason}"
+        if attitude_status != Status.NOMINAL:
+            return Health.ALIGNING, f"attitude {attitude_status}"
+        bad = [f"{s.name} {s.state}: {s.reason}" for s in self.sensors.values() if s.state != Health.NOMINAL]
         if bad:
-            return DEGRADED, "; ".join(bad)
-        return NOMINAL, "all sensors nominal"
+            return Health.DEGRADED, "; ".join(bad)
+        return Health.NOMINAL, "all sensors nominal"
 
     def report(self) -> dict[str, dict[str, str | int]]:
         """Per sensor and for the solution: state, reason, transitions (for the health log and zenoh)."""

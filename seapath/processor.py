@@ -31,16 +31,15 @@ from . import config as config_mod
 from .fusion.heave import RealtimeHeave
 from .gnss_aiding import GnssAiding, make_link
 from .fusion.lever import MotionBlock, MotionPoints, snapshot_values
-from .fusion.mru import NOMINAL, Mru
+from .fusion.mru import Mru
 from .fusion.rotation import quat_to_dcm_point
 from .fusion.navigator import QUALITY_DR, QUALITY_NONE, PositionTracker
 from .fusion.plausible import bad_times, held_increments, imu_problems, record_problem
-from .fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading, SpeedLog, UtcTime
+from .fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading, Health, SpeedLog, Status, UtcTime
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
-AIDING = ("gnss", "heading", "speedlog", "magnetic")
-LEVELLING = "LEVELLING"
+AIDING = ("gnss", "heading", "speedlog", "magnetometer")
 
 
 @dataclass
@@ -81,7 +80,7 @@ class SolutionBlock:
     sigma_att: Array          # (N, 3) 1-sigma of the attitude error about N, E, D [rad]
     sigma_h: Array
     quality: Array            # GGA quality
-    status: list[str]
+    status: list[Status]
     motion: MotionBlock | None = None   # surge/sway, delayed heave, CG and monitoring points
     health: list[str] | None = None     # the solution's health state per epoch (set by the daemon, replay)
 
@@ -113,7 +112,7 @@ class Snapshot:
     sigma_att: tuple = (math.nan, math.nan, math.nan)
     sigma_h: float = math.nan
     quality: int = 0
-    status: str = LEVELLING
+    status: Status = Status.LEVELLING
     heading_aided: bool = False
     heading_known: bool = False
     heave_settled: bool = False
@@ -132,9 +131,9 @@ class Snapshot:
     heave_divergence_m: float = math.nan
     heave_divergence_alarm: bool = False
     points: dict = field(default_factory=dict)   # name -> {"heave": ..., "lat": ...} (fusion.lever.snapshot_values)
-    health: str = "NOMINAL"               # solution health (seapath.health; the daemon sets it)
-    imu_health: str = "NOMINAL"           # the IMU's health: DEGRADED reduces the attitude flags
-    integrity: str = "NOMINAL"            # the estimator's own consistency (fusion.integrity): NOMINAL or DEGRADED
+    health: Health = Health.NOMINAL       # solution health (seapath.health; the daemon sets it)
+    imu_health: Health = Health.NOMINAL   # the IMU's health: DEGRADED reduces the attitude flags
+    integrity: Health = Health.NOMINAL    # the estimator's own consistency (fusion.integrity): NOMINAL or DEGRADED
     integrity_reason: str = ""
     heading_observable: bool = True       # False while the integrity monitor finds heading unobservable
     lever_arm_m: tuple = (math.nan, math.nan, math.nan)   # the smoother's estimate of the IMU-to-antenna lever arm
@@ -228,7 +227,7 @@ class Processor:
         mcfg = config_mod.mru_config(cfg, calibration)
         mcfg = replace(mcfg, use_heading=mcfg.use_heading and "heading" in self.aiding,
                        use_speedlog=mcfg.use_speedlog and "speedlog" in self.aiding,
-                       use_magnetometer=mcfg.use_magnetometer and "magnetic" in self.aiding)
+                       use_magnetometer=mcfg.use_magnetometer and "magnetometer" in self.aiding)
         self.mru = Mru(mcfg)
         # the downstream chain, built now (the daemon's first sample must not wait for it) unless exported
         self._chain: MotionChain | None = None if export_motion else MotionChain(cfg)
@@ -497,7 +496,7 @@ class Processor:
 
     def _run_segment(self, imu: ImuArrays) -> SolutionBlock:
         self.settle(late=not self.defer_motion)
-        mag = imu.mag if "magnetic" in self.aiding else None
+        mag = imu.mag if "magnetometer" in self.aiding else None
         mb = self.mru.add_imu_block(imu.t, imu.dtheta, imu.dv, imu.temperature, mag)
         if self.gnss is not None:
             # the smoother's copy of the increments: after the telegrams in the daemon (finish())
@@ -522,7 +521,7 @@ class Processor:
             heave, heave_rate = np.full(n, math.nan), np.full(n, math.nan)
             self._exported.append(MotionInputs(n, mb.a_down, mb.f_n))
         sig = sig_now[None, :] if n == 1 else np.tile(sig_now, (n, 1))
-        status = [LEVELLING if not math.isfinite(r) else s for r, s in zip(mb.roll.tolist(), mb.status)]
+        status = [Status.LEVELLING if not math.isfinite(r) else s for r, s in zip(mb.roll.tolist(), mb.status)]
         if n:
             self._last_rate_b = mb.rate_b[-1]
         block = SolutionBlock(t=imu.t, lat=nb.lat, lon=nb.lon, h=nb.h, vel_n=nb.vel_n, roll=mb.roll,
@@ -567,7 +566,7 @@ class Processor:
 
     IMU_GAP_HOLD_S = 20.0     # not NOMINAL this long after the MRU core skipped an IMU gap (attitude unknown)
 
-    def _integrity(self, t: float) -> tuple[str, str]:
+    def _integrity(self, t: float) -> tuple[Health, str]:
         """The estimator's own verdict (fusion.integrity) at ``t``; an IMU gap holds it DEGRADED."""
         gaps = self.mru.counters.get("time_gaps", 0)
         if gaps > self._gaps_seen:
@@ -577,12 +576,12 @@ class Processor:
         if self.gnss is not None:
             return self.gnss.integrity.evaluate(t)
         if t - self._t_gap < self.IMU_GAP_HOLD_S:
-            return "DEGRADED", f"re-converging after an IMU gap at t={self._t_gap:.1f} s"
-        return "NOMINAL", ""
+            return Health.DEGRADED, f"re-converging after an IMU gap at t={self._t_gap:.1f} s"
+        return Health.NOMINAL, ""
 
 
     def _log_transition(self, old: str, new: str, t: float) -> None:
-        took = self.mru.alignment_time_s if new == NOMINAL else None
+        took = self.mru.alignment_time_s if new == Status.NOMINAL else None
         sig = np.degrees(np.sqrt(np.diag(self.mru.attitude_covariance())))
         log.info("attitude %s -> %s at t=%.2f s%s (1-sigma roll/pitch/heading %.3f/%.3f/%.3f deg)", old, new, t,
                  f"; alignment took {took:.1f} s" if took is not None else "", *sig)
@@ -594,7 +593,7 @@ def psxn20_quality(s: Snapshot) -> tuple[int, int, int, int]:
     The solution health INVALID (the IMU stopped) makes every flag 2; an IMU that is
     DEGRADED (late or rejected samples) reduces the attitude and heading flags to 1.
     """
-    if s.health == "INVALID":
+    if s.health == Health.INVALID:
         return 2, 2, 2, 2
     if s.quality == QUALITY_NONE or not math.isfinite(s.lat):
         horiz = 2
@@ -603,14 +602,14 @@ def psxn20_quality(s: Snapshot) -> tuple[int, int, int, int]:
     else:
         horiz = 0
     height = horiz
-    if s.status == LEVELLING or not math.isfinite(s.heading):
+    if s.status == Status.LEVELLING or not math.isfinite(s.heading):
         head, rp = 2, 2
     else:
-        rp = 0 if s.status == NOMINAL else 1
+        rp = 0 if s.status == Status.NOMINAL else 1
         if not s.heading_observable:          # GNSS alone before a turn (fusion.integrity)
             head = 2
         else:
-            head = 0 if (s.status == NOMINAL and s.heading_aided) else (1 if s.heading_known else 2)
-        if s.imu_health != "NOMINAL":
+            head = 0 if (s.status == Status.NOMINAL and s.heading_aided) else (1 if s.heading_known else 2)
+        if s.imu_health != Health.NOMINAL:
             rp, head = max(rp, 1), max(head, 1)
     return horiz, height, head, rp

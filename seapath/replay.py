@@ -94,7 +94,7 @@ def provided_aiding(events: Iterable[Any], imu_has_mag: bool) -> set[str]:
              SpeedLog: "speedlog"}
     found = {kinds[type(e)] for e in events if type(e) in kinds}
     if imu_has_mag:
-        found.add("magnetic")
+        found.add("magnetometer")
     return found
 
 
@@ -107,8 +107,8 @@ def aiding_notes(used: set[str], requested: set[str] | None, provided: set[str])
     if "gnss" in used:
         notes.append("gnss: factor-graph smoother (position, velocity, heading) feeds attitude and biases "
                      "back to the MRU core; lagged estimates are written as the delayed solution")
-    if "magnetic" in used:
-        notes.append("magnetic: heading from the magnetometer (eq. 10) only with "
+    if "magnetometer" in used:
+        notes.append("magnetometer: heading from the magnetometer (eq. 10) only with "
                      "[aiding] magnetic_variation_deg set")
     return notes
 

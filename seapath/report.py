@@ -34,6 +34,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .errors import InputFormatError, SeapathError
+from .fusion.types import Status
 
 Columns = dict[str, np.ndarray]
 NUMERIC = ("t", "lat", "lon", "h", "roll", "pitch", "heading", "heave", "sigma_roll", "sigma_pitch", "sigma_heading",
@@ -196,7 +197,7 @@ def errors_vs_truth(sol: Columns, truth: Columns) -> Columns:
 
 def score_masks(sol: Columns) -> dict[str, np.ndarray]:
     """Epochs scored per quantity: NOMINAL; heave also settled (if the solution says)."""
-    nominal = sol["status"] == "NOMINAL"
+    nominal = sol["status"] == Status.NOMINAL
     heave = nominal & (sol["heave_settled"] == 1) if "heave_settled" in sol else nominal
     return {q: (heave if q == "heave" else nominal) for q in ERROR_UNITS}
 
@@ -233,7 +234,7 @@ def state_strips(sol: Columns) -> dict[str, np.ndarray]:
 
 def summarise(sol: Columns, errors: Columns | None) -> dict[str, Any]:
     t = sol["t"]
-    nominal = np.flatnonzero(sol["status"] == "NOMINAL")
+    nominal = np.flatnonzero(sol["status"] == Status.NOMINAL)
     out: dict[str, Any] = {"epochs": int(t.size), "duration_s": float(t[-1] - t[0]),
                            "time_to_nominal_s": float(t[nominal[0]] - t[0]) if nominal.size else None,
                            "fractions": {k: fractions(v) for k, v in state_strips(sol).items()}}

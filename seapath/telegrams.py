@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from .io import ashtech, em_attitude, ixblue, nmea, psxn, rdi, tss1
+from .fusion.types import Health, Status
 from .processor import Snapshot, psxn20_quality
 
 NAN = math.nan
@@ -72,7 +73,7 @@ Composer = Callable[[Snapshot, PortOptions, TelegramContext], "tuple[str | bytes
 # ---------------------------------------------------------------- validity helpers
 
 def _alive(s: Snapshot) -> bool:
-    return s.health != "INVALID"        # the IMU stopped: nothing in the snapshot is current
+    return s.health != Health.INVALID        # the IMU stopped: nothing in the snapshot is current
 
 
 def _valid_pos(s: Snapshot) -> bool:
@@ -89,9 +90,9 @@ INVALID_ABOVE_RAD = math.radians(1.0)    # while aligning, an attitude whose err
 
 def _attitude_valid(s: Snapshot) -> bool:
     """Levelled, finite, and not still aligning with 3 sigma over 1 deg."""
-    if not (_alive(s) and s.status != "LEVELLING" and math.isfinite(s.roll) and math.isfinite(s.pitch)):
+    if not (_alive(s) and s.status != Status.LEVELLING and math.isfinite(s.roll) and math.isfinite(s.pitch)):
         return False
-    return s.status != "ALIGNING" or 3.0 * max(s.sigma_att[0], s.sigma_att[1]) <= INVALID_ABOVE_RAD
+    return s.status != Status.ALIGNING or 3.0 * max(s.sigma_att[0], s.sigma_att[1]) <= INVALID_ABOVE_RAD
 
 
 def _sog_cog(s: Snapshot) -> tuple[float, float]:
@@ -189,7 +190,7 @@ def _psxn21(s: Snapshot, o: PortOptions, c: TelegramContext) -> tuple[str, bool]
 
 
 def _psxn22(s: Snapshot, o: PortOptions, c: TelegramContext) -> tuple[str, bool] | None:
-    if s.status != "ALIGNING":
+    if s.status != Status.ALIGNING:
         return None
     bx, by, bz = (math.degrees(b) * 3600.0 for b in c.gyro_bias_b)
     msg = psxn.Psxn22(bz, math.hypot(bx, by))
@@ -213,7 +214,7 @@ def _pashr(s: Snapshot, o: PortOptions, c: TelegramContext) -> tuple[str, bool]:
     aiding = 0 if not _valid_pos(s) else (2 if s.quality == 4 else 1)
     msg = ashtech.Pashr(s.utc, s.heading if _heading_valid(s) else NAN, s.roll, s.pitch, heave,
                         sig[0], sig[1], sig[2] if _heading_valid(s) else NAN, aiding,
-                        1 if s.status == "NOMINAL" else 0)
+                        1 if s.status == Status.NOMINAL else 0)
     return ashtech.PASHR.encode(msg), True
 
 

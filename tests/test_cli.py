@@ -41,7 +41,7 @@ def test_simulate_replay_round_trip(transit, tmp_path):
     r = seapath("replay", "--imu", transit / "imu.txt", "--nmea", transit / "nmea.txt",
                 "--lever-arm-antenna", lever, "--solution", sol, "--no-progress")
     assert r.returncode == 0, r.stderr
-    assert "aiding used: gnss, heading, magnetic, speedlog" in r.stderr
+    assert "aiding used: gnss, heading, magnetometer, speedlog" in r.stderr
     s = read_solution(sol)
     assert tuple(s) == COLUMNS
     truth = np.genfromtxt(transit / "truth.csv", delimiter=",", names=True)

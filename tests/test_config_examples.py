@@ -126,3 +126,17 @@ def test_run_rejects_an_unknown_telegram_before_it_starts(tmp_path: Path) -> Non
     r = subprocess.run([sys.executable, "-m", "seapath", "run", "--config", str(bad), "--duration", "1"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "[[output]] telegrams: unknown HDX" in r.stderr
+
+
+def test_a_renamed_key_still_loads_with_a_warning(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    """Files and recordings written before ``[aiding] magnetic`` became ``magnetometer`` still load."""
+    old = tmp_path / "old.toml"
+    old.write_text("[aiding]\nmagnetic = false\n")
+    with caplog.at_level("WARNING", logger="seapath.config"):
+        cfg = config.load(old)
+    assert cfg.aiding.magnetometer is False
+    assert "[aiding] magnetic: renamed magnetometer" in caplog.text
+    both = tmp_path / "both.toml"
+    both.write_text("[aiding]\nmagnetic = false\nmagnetometer = true\n")
+    r = check_config(both)
+    assert r.returncode == 2 and "[aiding] magnetic: unknown key" in r.stderr

@@ -6,9 +6,9 @@ import logging
 import pytest
 
 from seapath.config import ConfigError, HealthSection
-from seapath.health import (ABSENT, ALIGNING, DEGRADED, INVALID, NOMINAL, PipelineFeed, SensorHealth, SensorRule,
-                            SolutionHealth, feed_records, for_inputs, imu_rule, rules)
-from seapath.fusion.types import GnssFix
+from seapath.fusion.types import GnssFix, Health
+from seapath.health import (PipelineFeed, SensorHealth, SensorRule, SolutionHealth, feed_records, for_inputs, imu_rule,
+                            rules)
 from simrun import blocks, transit_processor
 
 
@@ -22,46 +22,46 @@ class Clock:
 
 def test_sensor_goes_through_every_state_and_back() -> None:
     s = SensorHealth("gnss", SensorRule(degraded_after_s=1.5, invalid_after_s=10.0, warmup=3))
-    assert s.evaluate(0.0) == ABSENT
+    assert s.evaluate(0.0) == Health.ABSENT
     s.good(0.0)
-    assert s.evaluate(0.1) == ALIGNING and "1 of 3" in s.reason
+    assert s.evaluate(0.1) == Health.ALIGNING and "1 of 3" in s.reason
     s.good(0.2, 2)
-    assert s.evaluate(0.3) == NOMINAL
-    assert s.evaluate(1.6) == NOMINAL                     # 1.4 s since the last fix
-    assert s.evaluate(1.8) == DEGRADED and "late" in s.reason
-    assert s.evaluate(10.3) == INVALID and "no valid data for 10.1" in s.reason
+    assert s.evaluate(0.3) == Health.NOMINAL
+    assert s.evaluate(1.6) == Health.NOMINAL                     # 1.4 s since the last fix
+    assert s.evaluate(1.8) == Health.DEGRADED and "late" in s.reason
+    assert s.evaluate(10.3) == Health.INVALID and "no valid data for 10.1" in s.reason
     s.good(11.0)
-    assert s.evaluate(11.0) == NOMINAL                    # warm already: straight back
+    assert s.evaluate(11.0) == Health.NOMINAL                    # warm already: straight back
     assert s.transitions == 5
 
 
 def test_rejections_and_complaints_degrade() -> None:
     s = SensorHealth("imu", imu_rule(0.05))
     s.good(0.0, 200)
-    assert s.evaluate(0.0) == NOMINAL
+    assert s.evaluate(0.0) == Health.NOMINAL
     s.bad(0.001, 20)                                      # 20 of the last 200 rejected: > 5 %
-    assert s.evaluate(0.001) == DEGRADED and "rejected" in s.reason
+    assert s.evaluate(0.001) == Health.DEGRADED and "rejected" in s.reason
     s.good(0.002, 200)
-    assert s.evaluate(0.002) == NOMINAL
+    assert s.evaluate(0.002) == Health.NOMINAL
     s.complain(0.002, "the smoother disagrees", hold_s=2.0)
     s.good(1.0)
-    assert s.evaluate(1.0) == DEGRADED and s.reason == "the smoother disagrees"
+    assert s.evaluate(1.0) == Health.DEGRADED and s.reason == "the smoother disagrees"
     s.good(2.1)
-    assert s.evaluate(2.1) == NOMINAL
+    assert s.evaluate(2.1) == Health.NOMINAL
 
 
 def test_imu_rule_degraded_at_60_percent_invalid_at_the_limit() -> None:
     s = SensorHealth("imu", imu_rule(0.05))
     s.good(0.0, 100)
-    assert s.evaluate(0.029) == NOMINAL
-    assert s.evaluate(0.031) == DEGRADED
-    assert s.evaluate(0.051) == INVALID
+    assert s.evaluate(0.029) == Health.NOMINAL
+    assert s.evaluate(0.031) == Health.DEGRADED
+    assert s.evaluate(0.051) == Health.INVALID
 
 
 def test_only_rejected_data_is_invalid_not_absent() -> None:
     s = SensorHealth("gnss", SensorRule(1.0, 5.0))
     s.bad(0.0, 4)
-    assert s.evaluate(0.0) == INVALID and "none valid" in s.reason
+    assert s.evaluate(0.0) == Health.INVALID and "none valid" in s.reason
 
 
 def test_solution_state_from_the_imu_the_attitude_and_the_aiding(caplog) -> None:
@@ -69,21 +69,21 @@ def test_solution_state_from_the_imu_the_attitude_and_the_aiding(caplog) -> None
     imu = SensorHealth("imu", imu_rule(0.05))
     gnss = SensorHealth("gnss", SensorRule(1.5, 10.0, warmup=1))
     sol = SolutionHealth(clock, imu, [gnss])
-    assert sol.evaluate("LEVELLING") == ABSENT
+    assert sol.evaluate("LEVELLING") == Health.ABSENT
     imu.good(clock.t, 100)
-    assert sol.evaluate("LEVELLING") == ALIGNING
+    assert sol.evaluate("LEVELLING") == Health.ALIGNING
     gnss.good(clock.t)
     with caplog.at_level(logging.INFO, logger="seapath.health"):
-        assert sol.evaluate("NOMINAL") == NOMINAL
-        assert sol.evaluate("NOMINAL") == NOMINAL         # no change: nothing logged again
+        assert sol.evaluate("NOMINAL") == Health.NOMINAL
+        assert sol.evaluate("NOMINAL") == Health.NOMINAL         # no change: nothing logged again
     assert sum("solution ALIGNING -> NOMINAL" in r.message for r in caplog.records) == 1
     clock.t += 2.0
     imu.good(clock.t, 400)
-    assert sol.evaluate("NOMINAL") == DEGRADED and "gnss DEGRADED" in sol.reason
+    assert sol.evaluate("NOMINAL") == Health.DEGRADED and "gnss DEGRADED" in sol.reason
     clock.t += 0.06                                       # the IMU stops
-    assert sol.evaluate("NOMINAL") == INVALID and sol.reason.startswith("IMU:")
+    assert sol.evaluate("NOMINAL") == Health.INVALID and sol.reason.startswith("IMU:")
     report = sol.report()
-    assert report["solution"]["state"] == INVALID and report["imu"]["state"] == INVALID
+    assert report["solution"]["state"] == Health.INVALID and report["imu"]["state"] == Health.INVALID
     assert report["gnss"]["good"] == 1
 
 
@@ -97,7 +97,7 @@ def test_pipeline_feed_counts_increments_dated_by_arrival() -> None:
     feed.step(clock.t, {"imu": (50, 0), "gps": (5, 0)}, {}, smoother_unhealthy=3)
     clock.t += 0.01
     sol.sensors["imu"].good(clock.t, 10)
-    assert sol.evaluate("NOMINAL") == DEGRADED and "smoother" in sol.sensors["gps"].reason
+    assert sol.evaluate("NOMINAL") == Health.DEGRADED and "smoother" in sol.sensors["gps"].reason
 
 
 def test_sensor_time_feed_by_record_type() -> None:

@@ -4,7 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from seapath.fusion.integrity import ALIGNING, DEGRADED, NOMINAL, IntegrityConfig, IntegrityMonitor
+from seapath.fusion.integrity import IntegrityConfig, IntegrityMonitor
+from seapath.fusion.types import Health
 
 
 def _counts(k, fix_rej=0, vel_rej=0, nis_vel=0.3, headings=True):
@@ -27,8 +28,8 @@ def _run(mon, seconds, counts_at, t0=0.0, velocity=lambda t: (10.0, 0.0)):
 
 def test_consistent_smoother_is_nominal_after_its_warm_up():
     mon = IntegrityMonitor()
-    assert mon.evaluate(0.0)[0] == ALIGNING
-    assert _run(mon, 60, _counts) == (NOMINAL, "consistent")
+    assert mon.evaluate(0.0)[0] == Health.ALIGNING
+    assert _run(mon, 60, _counts) == (Health.NOMINAL, "consistent")
 
 
 def test_no_nominal_before_the_window_holds_innovations():
@@ -37,11 +38,11 @@ def test_no_nominal_before_the_window_holds_innovations():
     empty window argues for nothing, so the monitor waits until it has seen the innovations."""
     mon = IntegrityMonitor()
     state, why = _run(mon, 10.4, _counts)           # warm from 5 s; counted from 10 s (settle_s)
-    assert state == ALIGNING and "checking the smoother's consistency" in why
+    assert state == Health.ALIGNING and "checking the smoother's consistency" in why
     for i in range(52, 65):                          # 2.6 s more: 13 fixes and velocities, 78 dof
         mon.on_fix(0.2 * i)
         mon.on_estimate(0.2 * i, _counts(i + 1), warm=True, heading_sigma_rad=math.radians(0.05), vel_n=(10.0, 0.0))
-    assert mon.evaluate(0.2 * 64) == (NOMINAL, "consistent")
+    assert mon.evaluate(0.2 * 64) == (Health.NOMINAL, "consistent")
 
 
 def test_a_lever_arm_moved_from_its_prior_counts_only_with_the_heading_observable():
@@ -49,23 +50,23 @@ def test_a_lever_arm_moved_from_its_prior_counts_only_with_the_heading_observabl
     moved = lambda headings: lambda k: {**_counts(k, headings=headings), "lever_moved": 1.0,  # noqa: E731
                                          "lever_x": -8.0, "lever_y": 1.5, "lever_z": -12.3, "lever_sigma": 0.05}
     state, why = _run(IntegrityMonitor(), 60, moved(False))
-    assert state == DEGRADED and "heading not observable" in why
+    assert state == Health.DEGRADED and "heading not observable" in why
     state, why = _run(IntegrityMonitor(), 60, moved(True))
-    assert state == DEGRADED and "lever arm disagrees" in why
+    assert state == Health.DEGRADED and "lever arm disagrees" in why
 
 
 def test_rejected_velocities_degrade_the_solution():
     mon = IntegrityMonitor()
     _run(mon, 60, _counts)
     state, why = _run(mon, 40, lambda k: _counts(300 + k, vel_rej=k // 4), t0=60.0)   # 25 % rejected
-    assert state == DEGRADED and "velocities rejected" in why
+    assert state == Health.DEGRADED and "velocities rejected" in why
 
 
 def test_innovations_larger_than_stated_degrade_the_solution():
     """A 2 m wrong lever arm: velocities accepted, but their innovations twice their sigma and more."""
     mon = IntegrityMonitor()
     state, why = _run(mon, 60, lambda k: _counts(k, nis_vel=6.0))
-    assert state == DEGRADED and "inconsistent with the IMU" in why
+    assert state == Health.DEGRADED and "inconsistent with the IMU" in why
 
 
 def test_smoother_that_produces_no_estimates_is_not_nominal():
@@ -74,17 +75,17 @@ def test_smoother_that_produces_no_estimates_is_not_nominal():
     for i in range(50):                           # fixes go on for 10 s, estimates stop
         mon.on_fix(60.0 + 0.2 * i)
     state, why = mon.evaluate(70.0)
-    assert state == DEGRADED and "no smoother estimate" in why
+    assert state == Health.DEGRADED and "no smoother estimate" in why
 
 
 def test_gnss_only_heading_needs_a_turn_or_a_speed_change():
     mon = IntegrityMonitor()
     straight = _run(mon, 100, lambda k: _counts(k, headings=False))
-    assert straight[0] == DEGRADED and "heading not observable" in straight[1]
+    assert straight[0] == Health.DEGRADED and "heading not observable" in straight[1]
     # a 30 deg turn at 10 m/s: the velocity changes by 5 m/s
     turned = _run(mon, 30, lambda k: _counts(500 + k, headings=False), t0=100.0,
                   velocity=lambda t: (10 * math.cos(math.radians(30)), 10 * math.sin(math.radians(30))))
-    assert turned == (NOMINAL, "consistent")
+    assert turned == (Health.NOMINAL, "consistent")
 
 
 def test_a_restart_holds_the_solution_degraded_while_it_reconverges():
@@ -93,8 +94,8 @@ def test_a_restart_holds_the_solution_degraded_while_it_reconverges():
     _run(mon, 60, _counts)
     restarted = lambda k: {**_counts(k), "restarts": 1, "last_restart": "IMU gap of 1.500 s"}   # noqa: E731
     state, why = _run(mon, 10, restarted, t0=60.0)
-    assert state == DEGRADED and "IMU gap" in why
-    assert _run(mon, cfg.restart_hold_s + 5, restarted, t0=70.0)[0] == NOMINAL
+    assert state == Health.DEGRADED and "IMU gap" in why
+    assert _run(mon, cfg.restart_hold_s + 5, restarted, t0=70.0)[0] == Health.NOMINAL
 
 
 def test_an_antenna_swinging_on_a_mast_is_no_turn():
@@ -103,7 +104,7 @@ def test_an_antenna_swinging_on_a_mast_is_no_turn():
     mon = IntegrityMonitor()
     swing = lambda t: (3.5 * math.sin(2 * math.pi * t / 9.0), 0.4 * math.cos(2 * math.pi * t / 40.0))  # noqa: E731
     state, why = _run(mon, 300, lambda k: _counts(k, headings=False), velocity=swing)
-    assert state == DEGRADED and "heading not observable" in why and not mon.heading_observable
+    assert state == Health.DEGRADED and "heading not observable" in why and not mon.heading_observable
 
 
 @pytest.mark.parametrize("nan", [math.nan, math.inf])

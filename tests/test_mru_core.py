@@ -14,9 +14,9 @@ from seapath.fusion import DEG, earth, rotation as rot
 from seapath.fusion.calibration import ImuCalibration, MagCalibration, TriadCalibration, misalignment_angles, \
     misalignment_matrix
 from seapath.fusion.gyro_kf import GyroErrorKf, GyroKfNoise
-from seapath.fusion.mru import Mru, MruConfig, NOMINAL
+from seapath.fusion.mru import Mru, MruConfig
 from seapath.fusion.mru_measurements import TiltNoise
-from seapath.fusion.types import Heading, SpeedLog
+from seapath.fusion.types import Heading, SpeedLog, Status
 
 LAT = 63.4 * DEG
 
@@ -123,7 +123,7 @@ def test_a_fast_turn_is_either_compensated_or_not_claimed(speedlog):
         sig.append(float(np.max(mru.kf.sigma_attitude[0:2])))
         status.append(mru.status)
     roll, sig = np.abs(np.array(roll)), np.array(sig)
-    nominal = np.array(status) == NOMINAL
+    nominal = np.array(status) == Status.NOMINAL
     if speedlog:
         assert nominal[-100:].all() and np.max(roll[-100:]) < 0.05 * DEG
     else:
@@ -147,7 +147,7 @@ def test_a_turn_without_a_speed_log_after_a_calm_straight_is_not_claimed():
     for k in range(0, n, rate):
         mru.add_heading(Heading(t[k], heading[k] % (2 * math.pi), 0.1 * DEG))
         out = mru.add_imu_block(t[k:k + rate], dth[k:k + rate], dv[k:k + rate])
-        if mru.status == NOMINAL and t[k] > 200.0:
+        if mru.status == Status.NOMINAL and t[k] > 200.0:
             sig = float(np.max(mru.kf.sigma_attitude[0:2]))
             worst = max(worst, abs(out.roll[-1]) / max(3 * sig, 0.1 * DEG))
     assert mru.aligned_at is not None and mru.aligned_at < 200.0
@@ -187,7 +187,7 @@ def test_levelling_and_erection_on_a_tilted_static_ship():
     for k in range(0, t.size, 100):
         mru.add_heading(Heading(t[k], heading, 0.1 * DEG))
         out = mru.add_imu_block(t[k:k + 100], dth[k:k + 100], dv[k:k + 100])
-    assert mru.status == NOMINAL and mru.alignment_time_s is not None
+    assert mru.status == Status.NOMINAL and mru.alignment_time_s is not None
     assert out.roll[-1] == pytest.approx(roll, abs=0.01 * DEG)
     assert out.pitch[-1] == pytest.approx(pitch, abs=0.01 * DEG)
     assert out.heading[-1] == pytest.approx(heading, abs=0.02 * DEG)
