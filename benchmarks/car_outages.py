@@ -59,8 +59,8 @@ import numpy as np
 
 from seapath import config
 from seapath.io import textfiles
-from seapath.replay import ReplayInputs, run_replay
-from seapath.solution import read_solution
+from seapath.outputs.solution import read_solution
+from seapath.service.replay import ReplayInputs, run_replay
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"

@@ -10,10 +10,10 @@ import numpy as np
 
 from seapath import config as config_mod
 from seapath.io.nmea_in import NmeaDecoder, NmeaGnssAssembler
-from seapath.processor import ImuArrays, Processor, SolutionBlock
+from seapath.service.processor import ImuArrays, Processor, SolutionBlock
+from seapath.sim.imu import TruthBlock
 from seapath.sim.scenarios import Scenario, get_scenario
 from seapath.sim.simulator import LiveSimulator
-from seapath.sim.imu import TruthBlock
 
 
 @dataclass

@@ -161,7 +161,7 @@ enabled = {'true' if zenoh else 'false'}
         self.emitter = None
 
     def emit(self) -> None:
-        from seapath.sources import SimulatorEmitter
+        from seapath.service.sources import SimulatorEmitter
         tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sent: list[float] = []          # when each IMU frame left: the stand-in's own gaps
 

@@ -35,7 +35,7 @@ import numpy as np
 from benchmarks.common import installation_config, maxabs, rms
 from seapath.fusion.rotation import euler_to_dcm
 from seapath.io.nmea_in import NmeaDecoder, NmeaGnssAssembler
-from seapath.processor import ImuArrays, Processor, SolutionBlock
+from seapath.service.processor import ImuArrays, Processor, SolutionBlock
 from seapath.sim.imu import TruthBlock
 from seapath.sim.motion import Harmonic
 from seapath.sim.scenarios import Scenario, override

@@ -44,17 +44,17 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.common import installation_config, roll_pitch_sigma, tilt_misleads
-from seapath import health
 from seapath.fusion import rotation
+from seapath.fusion.types import GnssFix
 from seapath.io.nmea_in import NmeaDecoder, NmeaGnssAssembler
-from seapath.processor import ImuArrays, Processor, SolutionBlock
+from seapath.service import health
+from seapath.service.processor import ImuArrays, Processor, SolutionBlock
 from seapath.sim.imu import TruthBlock
 from seapath.sim.motion import Ramp
 from seapath.sim.scenarios import Scenario, get_scenario, override
 from seapath.sim.sensors import G0
 from seapath.sim.simulator import LiveSimulator
 from seapath.sim.waves import SeaState, Vibration
-from seapath.fusion.types import GnssFix
 
 RESULTS = Path(__file__).resolve().parent / "results"
 SETTLE_S = 120.0

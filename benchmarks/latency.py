@@ -14,7 +14,7 @@ priority, as an IMU would); an output port at 200 Hz ($PSXN,23 and
 $PSXN,20, with GGA/HDT/ZDA at 1 Hz) on UDP to loopback. The daemon measures,
 per loop step, the host time from the arrival of the step's oldest IMU chunk
 (the reader thread's receive stamp) to the return of the port writes, and the
-gaps between telegram writes (:class:`seapath.daemon.LatencyStats`); also the
+gaps between telegram writes (:class:`seapath.service.daemon.LatencyStats`); also the
 latency from the emitter's send of each frame, which adds the delivery and the
 reader's own wake-up. The daemon runs with the vessel example's ``[scheduling]``
 (SCHED_FIFO 20 for the loop and the IMU reader, on CPU 1, the smoother process on
@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from seapath.daemon import StepProbe
+from seapath.service.daemon import StepProbe
 
 RESULTS = Path(__file__).parent / "results"
 OTHER_MACHINES_NICE = 10     # emitter (the sensors), console and UDP receiver (bridge clients)
@@ -78,7 +78,7 @@ while True:
 EMITTER = """
 import socket, sys, time
 import numpy as np
-from seapath.sources import SimulatorEmitter
+from seapath.service.sources import SimulatorEmitter
 imu_port, nmea_port, duration = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 sent = []
@@ -296,7 +296,7 @@ def late_steps(rows: np.ndarray, limit_s: float = 1e-3) -> dict:
 def run(duration_s: float, scenario: str = "transit", zenoh: bool = True, smoother: bool = True,
         realtime: bool = True, wake_poll: bool = True) -> dict:
     import tempfile
-    from seapath.daemon import Daemon
+    from seapath.service.daemon import Daemon
     tmp = Path(tempfile.mkdtemp(prefix="seapath-latency-"))
     imu_port, nmea_port, out_port = (free_port(socket.SOCK_DGRAM) for _ in range(3))
     zenoh_port = free_port(socket.SOCK_STREAM)

@@ -3,7 +3,7 @@
 The shipboard daemon processes each IMU sample as it arrives and must write the
 telegram within 1 ms (p99) of its arrival. This drives the simulator
 (``transit``, the default configuration with the simulated installation, smoother
-off) through :class:`~seapath.processor.Processor` in blocks of ``--blocks``
+off) through :class:`~seapath.service.processor.Processor` in blocks of ``--blocks``
 samples, decodes the simulator's NMEA lines as the daemon does and publishes the
 default output on a ``StringIO``. The first ``--warmup`` seconds (alignment, the
 first adaptive heave design) are not timed; the next ``--duration`` seconds are.
@@ -31,9 +31,9 @@ import numpy as np
 from seapath import config as config_mod
 from seapath.fusion.lever import MotionBlock
 from seapath.io.nmea_in import NmeaDecoder, NmeaGnssAssembler
-from seapath.outputs import Publisher
-from seapath.processor import Processor, SolutionBlock
-from seapath.sources import SimulatorSource
+from seapath.outputs.ports import Publisher
+from seapath.service.processor import Processor, SolutionBlock
+from seapath.service.sources import SimulatorSource
 
 RESULTS = Path(__file__).resolve().parent / "results"
 

@@ -36,7 +36,7 @@ import numpy as np
 from benchmarks.common import Run, installation_config, maxabs, rms, run_scenario
 from benchmarks.mru import extra_errors, horizontal_error_m as horizontal_error
 from seapath.fusion import earth
-from seapath.replay import ReplayInputs, run_replay
+from seapath.service.replay import ReplayInputs, run_replay
 from seapath.sim import dataset
 from seapath.sim.scenarios import override
 from seapath.sim.sensors import G0

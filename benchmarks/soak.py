@@ -81,7 +81,7 @@ def sample(daemon, t_wall0: float) -> dict:
 
 def run(hours: float, scenario: str, sample_s: float, partial: Path | None = None) -> dict:
     import socket
-    from seapath.daemon import Daemon
+    from seapath.service.daemon import Daemon
     tmp = Path(tempfile.mkdtemp(prefix="seapath-soak-"))
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import zenoh
 
-from seapath.console import session_config
+from seapath.tools.console import session_config
 
 RESULTS = Path(__file__).resolve().parent / "results" / "zenoh.json"
 BASE = "seapath/bench-vessel/mru1"

@@ -16,15 +16,17 @@ from multiprocessing import util
 from pathlib import Path
 from typing import Sequence
 
-from . import calfile, calibrate, config, logsetup
-from .console import DEFAULT_CONNECT, Console
-from .daemon import Daemon, check_runtime
-from .errors import InputFormatError, SeapathError
-from .processor import AIDING
-from .recording import replay_recording
-from .replay import ReplayInputs, run_replay
-from .report import write_report
-from .sim import dataset, scenarios
+from seapath import config, logsetup
+from seapath.calibration import calfile
+from seapath.calibration import fit as calibrate
+from seapath.errors import InputFormatError, SeapathError
+from seapath.service.daemon import Daemon, check_runtime
+from seapath.service.processor import AIDING
+from seapath.service.recording import replay_recording
+from seapath.service.replay import ReplayInputs, run_replay
+from seapath.sim import dataset, scenarios
+from seapath.tools.console import DEFAULT_CONNECT, Console
+from seapath.tools.report import write_report
 
 EXIT_USAGE = 2
 

@@ -18,11 +18,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, get_type_hints
 
-from .errors import ConfigError
-from .fusion import DEG
-from .fusion.calibration import ImuCalibration
-from .fusion.lever import MotionConfig
-from .fusion.mru import MruConfig
+from seapath.errors import ConfigError
+from seapath.fusion import DEG
+from seapath.fusion.calibration import ImuCalibration
+from seapath.fusion.lever import MotionConfig
+from seapath.fusion.mru import MruConfig
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
 # keys renamed since they were first written: old files and recordings still load (with a warning)

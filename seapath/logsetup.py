@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
 
-from .config import LogSection
+from seapath.config import LogSection
 
 FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"     # as seapath/cli.py
 FILE_NAME = "seapath.log"

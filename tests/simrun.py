@@ -9,8 +9,8 @@ def transit_processor(seed: int, smoother: str, defer_motion: bool) -> tuple[Any
     """``(source, processor, nmea_decoder, gnss_assembler)`` for the simulated transit, as the daemon builds them."""
     from seapath import config as config_mod
     from seapath.io.nmea_in import NmeaDecoder, NmeaGnssAssembler
-    from seapath.processor import Processor
-    from seapath.sources import SimulatorSource
+    from seapath.service.processor import Processor
+    from seapath.service.sources import SimulatorSource
 
     cfg = config_mod.Config()
     src = SimulatorSource(replace(cfg.source, scenario="transit", seed=seed))

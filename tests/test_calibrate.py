@@ -12,9 +12,10 @@ import math
 import numpy as np
 import pytest
 
-from seapath.calfile import load_calibration
-from seapath.calibrate import (CalibrationPlan, fit_session, plan_segments, plan_text, read_schedule, read_session,
-                               report_dict, report_text, schedule_text, table_data, write_calibration)
+from seapath.calibration.calfile import load_calibration
+from seapath.calibration.fit import (CalibrationPlan, fit_session, plan_segments, plan_text, read_schedule,
+                                     read_session, report_dict, report_text, schedule_text, table_data,
+                                     write_calibration)
 from seapath.cli import main
 from seapath.fusion import calfit
 from seapath.fusion.calibration import TriadCalibration
@@ -292,7 +293,7 @@ def test_fitted_file_in_the_mru_gives_factory_accuracy(tmp_path):
     """Blocks 4-5 end to end: fit a session of the transit scenario's raw sensor, load the file, run the MRU."""
     from benchmarks.common import installation_config, rms
     from seapath.io.nmea_in import NmeaDecoder, NmeaGnssAssembler
-    from seapath.processor import ImuArrays, Processor
+    from seapath.service.processor import ImuArrays, Processor
     from seapath.sim.scenarios import override
     from seapath.sim.simulator import LiveSimulator
 

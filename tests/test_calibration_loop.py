@@ -9,10 +9,10 @@ the accuracy of a factory-calibrated unit, and without it the attitude is poor.
 import numpy as np
 
 from benchmarks.common import installation_config, rms
-from seapath.calfile import dump_calibration, load_calibration
+from seapath.calibration.calfile import dump_calibration, load_calibration
 from seapath.fusion.calibration import ImuCalibration, TriadCalibration, misalignment_angles
 from seapath.io.nmea_in import NmeaDecoder, NmeaGnssAssembler
-from seapath.processor import ImuArrays, Processor
+from seapath.service.processor import ImuArrays, Processor
 from seapath.sim.scenarios import override
 from seapath.sim.sensors import GRADES
 from seapath.sim.simulator import LiveSimulator

@@ -9,7 +9,7 @@ import pynmea2
 import pytest
 
 from seapath.io.nmea_in import NmeaDecoder
-from seapath.solution import COLUMNS, read_solution
+from seapath.outputs.solution import COLUMNS, read_solution
 
 ROOT = Path(__file__).resolve().parent.parent
 

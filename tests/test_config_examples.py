@@ -2,7 +2,7 @@
 
 As a user runs it: ``seapath check-config FILE`` in a subprocess, including the
 values that are wrong only with the other keys (telegram names, input roles and
-transports, health limits: ``seapath.daemon.check_runtime``).
+transports, health limits: ``seapath.service.daemon.check_runtime``).
 """
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from seapath import config
-from seapath.outputs import check_section
+from seapath.outputs.ports import check_section
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = sorted((ROOT / "config" / "examples").glob("*.toml"))
@@ -81,7 +81,7 @@ BAD = {
     "log backups as float": ('[log]\nfile_backups = 2.5\n', "[log] file_backups: expected an integer"),
 }
 
-# NaN where it does not mean "not set", and what needs the other keys (seapath.daemon.check_runtime)
+# NaN where it does not mean "not set", and what needs the other keys (seapath.service.daemon.check_runtime)
 RUNTIME = {
     "NaN in a key without a 'not set' meaning": ('[mru]\ngate_sigma = nan\n', "[mru] gate_sigma"),
     "NaN in a lever arm": ('[vessel]\nlever_arm_imu_to_cg_m = [0.0, nan, 0.0]\n', "[vessel] lever_arm_imu_to_cg_m"),

@@ -1,6 +1,6 @@
 """Faults the shipboard daemon must survive, on real transports (pty serial IMU, UDP NMEA, UDP output).
 
-Each test runs :class:`seapath.daemon.Daemon` in a thread with live inputs fed by
+Each test runs :class:`seapath.service.daemon.Daemon` in a thread with live inputs fed by
 the simulator at real time, breaks something, and reads what the bridge would
 read: the telegrams on a UDP port, with their arrival times.
 
@@ -25,10 +25,10 @@ import pynmea2
 import pytest
 
 from seapath import config
-from seapath.daemon import Daemon
 from seapath.io.nmea import checksum
+from seapath.service.daemon import Daemon
+from seapath.service.sources import SimulatorEmitter
 from seapath.sim.scenarios import get_scenario, override
-from seapath.sources import SimulatorEmitter
 from benchmarks.faults import FLOOD
 from loopback import UdpSink, free_udp_port
 from test_io_serial_pty import Cable, wait_for

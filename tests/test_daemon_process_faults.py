@@ -3,7 +3,7 @@
 The daemon runs as a user runs it, ``seapath run --config FILE`` in a subprocess,
 with live inputs on loopback only: 200 Hz raw IMU frames through a real
 pseudo-terminal (the serial IMU) and the GNSS NMEA over UDP to 127.0.0.1, both
-from :class:`seapath.sources.SimulatorEmitter` at real time; its telegrams go
+from :class:`seapath.service.sources.SimulatorEmitter` at real time; its telegrams go
 by UDP to a socket of the test. Faults:
 
 * ``kill -9``: the raw recording is readable up to the last flush (<= 1 s),
@@ -29,8 +29,8 @@ import numpy as np
 import pytest
 
 from seapath.io.transports import serial_pair
-from seapath.recording import open_recording, replay_recording
-from seapath.sources import SimulatorEmitter, fd_writer
+from seapath.service.recording import open_recording, replay_recording
+from seapath.service.sources import SimulatorEmitter, fd_writer
 from loopback import UdpSink, free_udp_port
 
 START_TIMEOUT_S = 30.0
@@ -203,7 +203,7 @@ def test_kill_9_leaves_a_recording_readable_to_the_last_second(live, tmp_path: P
     d.emitter.stop()
     assert d.proc.returncode == -signal.SIGKILL
     # nothing it started stays behind (the smoother process, multiprocessing's resource
-    # tracker): the workers watch their parent (seapath.lifeline); generous, not a race
+    # tracker): the workers watch their parent (seapath.service.lifeline); generous, not a race
     deadline = time.monotonic() + 30.0
     while (left := d.group_alive()) and time.monotonic() < deadline:
         time.sleep(0.1)

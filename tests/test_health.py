@@ -7,8 +7,8 @@ import pytest
 
 from seapath.config import ConfigError, HealthSection
 from seapath.fusion.types import GnssFix, Health
-from seapath.health import (PipelineFeed, SensorHealth, SensorRule, SolutionHealth, feed_records, for_inputs, imu_rule,
-                            rules)
+from seapath.service.health import (PipelineFeed, SensorHealth, SensorRule, SolutionHealth, feed_records, for_inputs,
+                                    imu_rule, rules)
 from simrun import blocks, transit_processor
 
 
@@ -73,7 +73,7 @@ def test_solution_state_from_the_imu_the_attitude_and_the_aiding(caplog) -> None
     imu.good(clock.t, 100)
     assert sol.evaluate("LEVELLING") == Health.ALIGNING
     gnss.good(clock.t)
-    with caplog.at_level(logging.INFO, logger="seapath.health"):
+    with caplog.at_level(logging.INFO, logger="seapath.service.health"):
         assert sol.evaluate("NOMINAL") == Health.NOMINAL
         assert sol.evaluate("NOMINAL") == Health.NOMINAL         # no change: nothing logged again
     assert sum("solution ALIGNING -> NOMINAL" in r.message for r in caplog.records) == 1

@@ -8,7 +8,7 @@ import threading
 
 import numpy as np
 
-from seapath.replay import ReplayInputs, run_replay
+from seapath.service.replay import ReplayInputs, run_replay
 from seapath.sim import dataset
 
 LEVER = (-10.0, 2.0, -15.0)       # the transit scenario's antenna

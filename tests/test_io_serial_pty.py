@@ -12,7 +12,7 @@ from pathlib import Path
 
 from seapath.io.imu_frame import FrameResult, ImuFrameDecoder
 from seapath.io.transports import SerialReader, serial_pair
-from seapath.sources import SimulatorEmitter
+from seapath.service.sources import SimulatorEmitter
 
 
 class Cable:

@@ -14,13 +14,13 @@ import pytest
 from seapath import config as config_mod
 from seapath.config import MonitoringPointSection
 from seapath.fusion.lever import MotionConfig, MotionPoints, SurgeSway, lever_terms, place, yaw_rate
-from seapath.processor import ImuArrays, Processor, SolutionBlock
+from seapath.outputs.solution import BASE_COLUMNS, COLUMNS, SolutionWriter, read_solution
+from seapath.service.processor import ImuArrays, Processor, SolutionBlock
 from seapath.sim.imu import TruthBlock
 from seapath.sim.motion import point_motion
 from seapath.sim.scenarios import override
 from seapath.sim.simulator import LiveSimulator
 from seapath.sim.waves import SeaState
-from seapath.solution import BASE_COLUMNS, COLUMNS, SolutionWriter, read_solution
 
 R_20M = (-12.0, 15.0, 5.57)                 # |r| = 20.0 m
 

@@ -11,9 +11,9 @@ import time
 from seapath.config import OutputSection
 from seapath.io import iec450
 from seapath.io.transports import serial_pair
-from seapath.outputs import Publisher, SerialPort, TcpServerPort, UdpPort, open_port
-from seapath.processor import Snapshot
-from seapath.telegrams import Telegram
+from seapath.outputs.ports import Publisher, SerialPort, TcpServerPort, UdpPort, open_port
+from seapath.outputs.telegrams import Telegram
+from seapath.service.processor import Snapshot
 
 UTC = float(calendar.timegm((2024, 5, 14, 12, 34, 56)))
 HDT = Telegram("HDT", b"$INHDT,123.45,T*14\r\n")

@@ -16,7 +16,7 @@ import numpy as np
 from seapath.fusion import plausible
 from seapath.fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading, SpeedLog
 from seapath.io.nmea_in import NmeaDecoder, NmeaGnssAssembler
-from seapath.processor import ImuArrays, Processor, SolutionBlock
+from seapath.service.processor import ImuArrays, Processor, SolutionBlock
 from seapath.sim.scenarios import get_scenario
 from seapath.sim.simulator import LiveSimulator
 

@@ -13,8 +13,8 @@ import pytest
 from benchmarks.car_outages import CONFIG, LEVER, horizontal_error_at_fixes, withheld
 from seapath import config
 from seapath.io import textfiles
-from seapath.replay import ReplayInputs, run_replay
-from seapath.solution import read_solution
+from seapath.outputs.solution import read_solution
+from seapath.service.replay import ReplayInputs, run_replay
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "gnss_imu_drive"
 pytestmark = pytest.mark.skipif(not (DATA / "imu.txt").exists(), reason=f"dataset not found at {DATA}")

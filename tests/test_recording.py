@@ -10,7 +10,7 @@ import pytest
 from seapath.config import RecordingSection
 from seapath.errors import InputFormatError
 from seapath.io.transports import Chunk
-from seapath.recording import RecordingWriter, open_recording
+from seapath.service.recording import RecordingWriter, open_recording
 
 
 def ticks(n: int, size: int = 100) -> list[tuple[float, list[tuple[int, Chunk]]]]:
@@ -62,7 +62,7 @@ def test_flushed_within_a_second(tmp_path: Path) -> None:
 def test_full_disk_is_reported_and_nothing_blocks(tmp_path: Path, caplog) -> None:
     sec = RecordingSection(flush_interval_s=0.05, max_buffer_bytes=10_000)
     w = RecordingWriter(tmp_path, {"config": {}}, sec, opener=lambda p: open("/dev/full", "wb"))
-    with caplog.at_level(logging.ERROR, logger="seapath.recording"):
+    with caplog.at_level(logging.ERROR, logger="seapath.service.recording"):
         t0 = time.perf_counter()
         for now, chunks in ticks(400):
             w.write_tick(now, chunks)

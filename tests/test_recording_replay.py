@@ -17,10 +17,10 @@ from pathlib import Path
 import pytest
 
 from seapath import config
-from seapath.daemon import Daemon
 from seapath.io.transports import serial_pair
-from seapath.recording import open_recording, replay_recording
-from seapath.sources import SimulatorEmitter, fd_writer
+from seapath.service.daemon import Daemon
+from seapath.service.recording import open_recording, replay_recording
+from seapath.service.sources import SimulatorEmitter, fd_writer
 from loopback import free_udp_port
 
 

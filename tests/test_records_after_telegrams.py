@@ -17,11 +17,11 @@ from types import SimpleNamespace
 import numpy as np
 
 from seapath.fusion.types import GnssFix
-from seapath.gnss_aiding import GnssAiding
 from seapath.io.imu_frame import ImuFrameEncoder
 from seapath.io.inputs import InputPipeline, InputSpec
 from seapath.io.nmea import sentence
 from seapath.io.transports import Chunk
+from seapath.service.gnss_aiding import GnssAiding
 from simrun import blocks, transit_processor
 
 OFFSET = 5000.0
@@ -110,7 +110,7 @@ def test_a_record_handed_over_after_the_sample_that_passes_it_keeps_its_place() 
 
 def _run(one_sample: bool, seconds: float = 30.0) -> tuple[list, dict]:
     """The transit with GNSS lines dated between samples; daemon schedule or whole blocks."""
-    from seapath.processor import SolutionBlock
+    from seapath.service.processor import SolutionBlock
 
     src, proc, dec, asm = transit_processor(seed=2, smoother="inline", defer_motion=one_sample)
     sols, applied_in_push = [], 0

@@ -1,4 +1,4 @@
-"""``seapath replay`` with heave, motion and the CSV in a second process (``seapath.pipeline``).
+"""``seapath replay`` with heave, motion and the CSV in a second process (``seapath.service.pipeline``).
 
 The worker must write the same bytes as the in-process path (the daemon keeps
 that one), and its failures must reach the main process as an error, not as a
@@ -15,9 +15,9 @@ from pathlib import Path
 import pytest
 
 from seapath import config as config_mod
-from seapath.pipeline import PipelineError
-from seapath.processor import MotionChain
-from seapath.replay import PIPELINE_MIN_SAMPLES, ReplayInputs, run_replay, use_pipeline
+from seapath.service.pipeline import PipelineError
+from seapath.service.processor import MotionChain
+from seapath.service.replay import PIPELINE_MIN_SAMPLES, ReplayInputs, run_replay, use_pipeline
 from seapath.sim import dataset
 
 LEVER = (-10.0, 2.0, -15.0)

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from seapath import cli
-from seapath.replay import ReplayInputs, run_replay
+from seapath.outputs.solution import read_solution
+from seapath.service.replay import ReplayInputs, run_replay
 from seapath.sim import dataset
-from seapath.solution import read_solution
 
 mpimg = pytest.importorskip("matplotlib.image")
 
@@ -115,7 +115,7 @@ def small_solution(path: Path, n: int = 400) -> Path:
 
 
 def test_health_columns_and_empty_fields(tmp_path):
-    from seapath.report import write_report
+    from seapath.tools.report import write_report
     rep = write_report(small_solution(tmp_path / "sol.csv"), tmp_path / "out")
     fr = rep.summary["fractions"]
     assert fr["health_gnss"] == pytest.approx({"NOMINAL": 0.625, "ABSENT": 0.125, "DEGRADED": 0.25})

@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 
 from seapath import config
-from seapath.daemon import Daemon
-from seapath.scheduling import RealtimeThreads
+from seapath.service.daemon import Daemon
+from seapath.service.scheduling import RealtimeThreads
 from loopback import free_udp_port
 
 pytestmark = pytest.mark.skipif(not hasattr(os, "SCHED_FIFO"), reason="Linux scheduling policies")
@@ -77,7 +77,7 @@ def test_threads_get_fifo_children_do_not_and_the_policy_comes_back(caplog):
         tid = parked.thread.native_id
         assert _policy(tid) == os.SCHED_OTHER
         rt = RealtimeThreads(7)
-        with caplog.at_level(logging.INFO, logger="seapath.scheduling"):
+        with caplog.at_level(logging.INFO, logger="seapath.service.scheduling"):
             ok = rt.apply([("parked", tid)])
         if not _fifo_allowed():
             assert not ok and rt.refused and "refused" in caplog.text
@@ -165,7 +165,7 @@ def test_pinned_cpu_and_the_smoother_process_elsewhere(tmp_path: Path):
     cfg = config.from_dict({"scheduling": {"realtime_cpu": cpu}})
     others = config.smoother_cpus(cfg)
     assert others == frozenset(cpus) - {cpu}
-    from seapath.gnss_aiding import GnssAiding, ProcessSmoother
+    from seapath.service.gnss_aiding import GnssAiding, ProcessSmoother
     link = ProcessSmoother(GnssAiding.config(cfg), cpus=others)
     try:
         deadline = time.monotonic() + 30.0
@@ -182,7 +182,7 @@ def test_pinned_cpu_and_the_smoother_process_elsewhere(tmp_path: Path):
 
 
 def test_a_cpu_we_may_not_use_is_a_config_error():
-    from seapath.daemon import check_runtime
+    from seapath.service.daemon import check_runtime
     bad = max(os.sched_getaffinity(0)) + 1
     cfg = config.from_dict({"scheduling": {"realtime_cpu": bad}})
     with pytest.raises(config.ConfigError, match=r"\[scheduling\] realtime_cpu: expected one of the CPUs"):
@@ -194,7 +194,7 @@ def test_a_cpu_we_may_not_use_is_a_config_error():
 
 def _pm_qos() -> int | None:
     """The kernel's current CPU latency limit [us], or None where the device cannot be read and written."""
-    from seapath.scheduling import PM_QOS_DEVICE
+    from seapath.service.scheduling import PM_QOS_DEVICE
     if not os.access(PM_QOS_DEVICE, os.R_OK | os.W_OK):
         return None
     fd = os.open(PM_QOS_DEVICE, os.O_RDONLY)
@@ -205,10 +205,10 @@ def _pm_qos() -> int | None:
 
 
 def test_wake_latency_is_held_while_open_and_given_back(caplog):
-    from seapath.scheduling import WakeLatency
+    from seapath.service.scheduling import WakeLatency
     before = _pm_qos()
     wake = WakeLatency(0)
-    with caplog.at_level(logging.INFO, logger="seapath.scheduling"):
+    with caplog.at_level(logging.INFO, logger="seapath.service.scheduling"):
         ok = wake.hold()
     if before is None:
         assert not ok and wake.refused and "refused" in caplog.text and not wake.held
@@ -229,7 +229,7 @@ def test_wake_latency_goes_with_a_killed_process():
     before = _pm_qos()
     if before is None or before == 0:
         pytest.skip("needs /dev/cpu_dma_latency, with no other holder of 0")
-    child = subprocess.Popen([sys.executable, "-c", "import sys, time\nfrom seapath.scheduling import WakeLatency\n"
+    child = subprocess.Popen([sys.executable, "-c", "import sys, time\nfrom seapath.service.scheduling import WakeLatency\n"
                               "w = WakeLatency(0)\nprint(w.hold(), flush=True)\ntime.sleep(60)"],
                              stdout=subprocess.PIPE, text=True)
     try:
@@ -245,9 +245,9 @@ def test_wake_latency_goes_with_a_killed_process():
 
 
 def test_wake_latency_refused_is_logged_and_harmless(tmp_path: Path, caplog):
-    from seapath.scheduling import WakeLatency
+    from seapath.service.scheduling import WakeLatency
     wake = WakeLatency(0, device=str(tmp_path / "no-such-device"))
-    with caplog.at_level(logging.WARNING, logger="seapath.scheduling"):
+    with caplog.at_level(logging.WARNING, logger="seapath.service.scheduling"):
         assert not wake.hold() and not wake.hold()
     assert caplog.text.count("cpu_wake_latency_us 0 refused") == 1      # once
     assert wake.report() == {"cpu_wake_latency_us": 0, "held": False, "granted": False, "refused": wake.refused}

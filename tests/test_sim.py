@@ -161,7 +161,7 @@ def test_emitter_premade_run_writes_each_frame_on_time() -> None:
     """``SimulatorEmitter.run(premake=True)`` simulates first, then paces every frame at its sensor time."""
     import time
 
-    from seapath.sources import SimulatorEmitter
+    from seapath.service.sources import SimulatorEmitter
 
     stamps: list[float] = []
     em = SimulatorEmitter(lambda b: stamps.append(time.monotonic()), None, speedup=1.0)

@@ -6,7 +6,7 @@ import pytest
 
 from benchmarks.common import rms, run_scenario
 from seapath.fusion.smoother import SmootherConfig
-from seapath.gnss_aiding import ProcessSmoother
+from seapath.service.gnss_aiding import ProcessSmoother
 from seapath.sim.scenarios import override
 
 
@@ -79,7 +79,7 @@ def test_process_link_runs_the_smoother_in_its_own_process():
 def _transit_with(monkeypatch, seconds: float, **smoother):
     """The GNSS-only transit (heading unknown at the first state) with smoother settings changed."""
     from dataclasses import replace
-    from seapath.gnss_aiding import GnssAiding
+    from seapath.service.gnss_aiding import GnssAiding
     config = GnssAiding.config
     monkeypatch.setattr(GnssAiding, "config", staticmethod(lambda cfg: replace(config(cfg), **smoother)))
     return run_scenario("transit", seconds, {"gnss"})

@@ -16,7 +16,7 @@ from types import SimpleNamespace
 import pytest
 
 from seapath.fusion.smoother import SmootherConfig
-from seapath.gnss_aiding import GnssAiding, ProcessSmoother
+from seapath.service.gnss_aiding import GnssAiding, ProcessSmoother
 from simrun import blocks, transit_processor
 
 

@@ -1,6 +1,6 @@
 """The solution CSV: the column-wise writer gives the text of formatting field by field.
 
-:class:`~seapath.solution.SolutionWriter` formats each column once per run of
+:class:`~seapath.outputs.solution.SolutionWriter` formats each column once per run of
 identical values and each repeated column once; the reference here formats
 every field of every row (``fmt % x``, empty where not finite) and joins them,
 the definition of the file. Blocks with unknown values, negative zeros, runs,
@@ -15,9 +15,10 @@ from pathlib import Path
 import numpy as np
 
 from seapath.fusion.lever import POINT_QUANTITIES, MotionBlock, point_columns
-from seapath.processor import SolutionBlock
-from seapath.solution import _FORMATS, _POINT_FORMATS, BASE_COLUMNS, MOTION_COLUMNS, SolutionWriter, motion_header
 from seapath.io.codec import DEG_PER_RAD
+from seapath.outputs.solution import (_FORMATS, _POINT_FORMATS, BASE_COLUMNS, MOTION_COLUMNS, SolutionWriter,
+                                      motion_header)
+from seapath.service.processor import SolutionBlock
 
 NAMES = ("cg", "crane")
 

@@ -8,8 +8,8 @@ import pytest
 
 from seapath.io import em_attitude as em, tss1
 from seapath.io.nmea import KNOT_MPS
-from seapath.processor import Snapshot
-from seapath.telegrams import TELEGRAMS, PortOptions, TelegramContext, compose, compose_telegrams
+from seapath.outputs.telegrams import TELEGRAMS, PortOptions, TelegramContext, compose, compose_telegrams
+from seapath.service.processor import Snapshot
 
 R = math.radians
 NAN = math.nan

@@ -28,11 +28,11 @@ import pytest
 zenoh = pytest.importorskip("zenoh")
 
 from seapath import config as config_mod  # noqa: E402
-from seapath.console import UnitView, angle_diff_deg, disagreements, render, session_config  # noqa: E402
-from seapath.daemon import Daemon  # noqa: E402
 from seapath.errors import ConfigError  # noqa: E402
-from seapath.processor import SolutionBlock, Snapshot  # noqa: E402
-from seapath.zenoh_link import ZenohLink, base_key, decimate  # noqa: E402
+from seapath.outputs.zenoh_link import ZenohLink, base_key, decimate  # noqa: E402
+from seapath.service.daemon import Daemon  # noqa: E402
+from seapath.service.processor import SolutionBlock, Snapshot  # noqa: E402
+from seapath.tools.console import UnitView, angle_diff_deg, disagreements, render, session_config  # noqa: E402
 
 BASE = "seapath/test-vessel/mru1"
 WINDOW_S = 4.0

@@ -1,7 +1,7 @@
 """Simulated factory-calibration sessions (seed paper section 5): rate table, chamber, swing.
 
 Problem: ``seapath calibrate fit`` must be tested against known parameters. This module
-runs a calibration plan (:func:`seapath.calibrate.plan_segments`) on a simulated
+runs a calibration plan (:func:`seapath.calibration.fit.plan_segments`) on a simulated
 rate table inside a temperature chamber and records what the rate-table software
 would: ``imu.txt`` (replay format with temperature and magnetometer), ``schedule.txt``,
 ``session.toml``, plus ``truth.json`` (the drawn :class:`~seapath.sim.sensors.SensorTruth`).
@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from seapath.calplan import FACES, CalibrationPlan, Segment, SessionInfo, plan_segments, schedule_text
+from seapath.calibration.plan import FACES, CalibrationPlan, Segment, SessionInfo, plan_segments, schedule_text
 from seapath.fusion import DEG, earth, rotation
 from seapath.sim.sensors import GRADES, G0, ImuErrorModel, ImuGrade, MagneticField, SensorTruth, TriadTruth, \
     draw_sensor_truth
@@ -153,7 +153,7 @@ def _info(serial: str, grade: ImuGrade, lat_deg: float, h_m: float, field: Magne
 
 
 def session_toml(info: SessionInfo) -> str:
-    """The text of ``session.toml`` (format: :mod:`seapath.calibrate`) for ``info``."""
+    """The text of ``session.toml`` (format: :mod:`seapath.calibration.fit`) for ``info``."""
     f = ", ".join(f"{x * 1e9:.3f}" for x in info.field_n_t or ())
     return (f'[session]\nserial = "{info.serial}"\nkind = "{info.kind}"\nlatitude_deg = {info.latitude_deg!r}\n'
             f"height_m = {info.height_m!r}\ngravity_m_s2 = {info.gravity!r}\nmagnetic_field_ned_nT = [{f}]\n"

@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigError
-from .fusion.calibration import ImuCalibration, MagCalibration, TriadCalibration
+from seapath.errors import ConfigError
+from seapath.fusion.calibration import ImuCalibration, MagCalibration, TriadCalibration
 
 _BIAS_KEY = {"gyro": "bias_rad_per_s", "accel": "bias_m_per_s2", "mag": "bias_T"}
 _TRIAD_KEYS = {"scale", "nonlinearity", "misalignment_rad"}

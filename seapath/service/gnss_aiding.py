@@ -44,14 +44,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .fusion import DEG, rotation
-from .fusion.integrity import IntegrityMonitor
-from .fusion.mru import Mru, MruBlock
-from .fusion.rotation import quat_to_dcm_point
-from .fusion.navigator import PositionTracker
-from .fusion.smoother import GnssSmoother, SmootherConfig, SmootherEstimate
-from .fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading
-from .lifeline import exit_with_parent
+from seapath.fusion import DEG, rotation
+from seapath.fusion.integrity import IntegrityMonitor
+from seapath.fusion.mru import Mru, MruBlock
+from seapath.fusion.navigator import PositionTracker
+from seapath.fusion.rotation import quat_to_dcm_point
+from seapath.fusion.smoother import GnssSmoother, SmootherConfig, SmootherEstimate
+from seapath.fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading
+from seapath.service.lifeline import exit_with_parent
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]

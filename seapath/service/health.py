@@ -37,8 +37,8 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable
 
-from .config import ConfigError
-from .fusion.types import GnssFix, Health, Heading, SpeedLog, Status
+from seapath.config import ConfigError
+from seapath.fusion.types import GnssFix, Health, Heading, SpeedLog, Status
 
 log = logging.getLogger(__name__)
 

@@ -3,9 +3,9 @@
 Inputs are the replay formats of :mod:`seapath.io.textfiles`. GNSS position and
 velocity files and a time-tagged NMEA log may be combined; all aiding records
 are merged by time and met with the IMU samples by
-:class:`~seapath.processor.Processor`, the same object ``seapath run`` uses.
+:class:`~seapath.service.processor.Processor`, the same object ``seapath run`` uses.
 On two cores a long replay runs the heave, motion and CSV chain, which feeds
-nothing back, in a second process (:mod:`seapath.pipeline`): the same bytes.
+nothing back, in a second process (:mod:`seapath.service.pipeline`): the same bytes.
 """
 from __future__ import annotations
 
@@ -19,15 +19,17 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from . import calfile, config as config_mod, health
-from .fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading, SpeedLog
-from .io import textfiles
-from .io.nmea_in import NmeaDecoder, NmeaGnssAssembler
-from .processor import AIDING, ImuArrays, Processor
-from .pipeline import SolutionStage
-from .progress import Progress
-from .solution import SolutionWriter
-from .solution import delayed_path, write_delayed
+from seapath import config as config_mod
+from seapath.calibration import calfile
+from seapath.fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading, SpeedLog
+from seapath.io import textfiles
+from seapath.io.nmea_in import NmeaDecoder, NmeaGnssAssembler
+from seapath.outputs.solution import SolutionWriter
+from seapath.outputs.solution import delayed_path, write_delayed
+from seapath.service import health
+from seapath.service.pipeline import SolutionStage
+from seapath.service.processor import AIDING, ImuArrays, Processor
+from seapath.service.progress import Progress
 
 log = logging.getLogger(__name__)
 CHUNK_SAMPLES = 1000
@@ -55,7 +57,7 @@ class ReplayReport:
     warnings: list[str] = field(default_factory=list)
     delayed: list[Any] = field(default_factory=list)          # lagged smoother estimates (delayed output)
     smoother: dict[str, float] = field(default_factory=dict)
-    pipelined: bool = False              # heave, motion and the CSV ran in a second process (seapath.pipeline)
+    pipelined: bool = False              # heave, motion and the CSV ran in a second process (seapath.service.pipeline)
     lever_arm_m: tuple[float, ...] | None = None     # the smoother's estimate of the antenna lever arm, at the end
     lever_arm_sigma_m: float = math.nan
     lever_arm_configured_m: tuple[float, ...] = ()
@@ -114,7 +116,7 @@ def aiding_notes(used: set[str], requested: set[str] | None, provided: set[str])
 
 
 def use_pipeline(requested: bool | None, samples: int, on_block: Callable[[Any], None] | None) -> bool:
-    """Whether the heave/motion/CSV chain runs in a second process (:mod:`seapath.pipeline`).
+    """Whether the heave/motion/CSV chain runs in a second process (:mod:`seapath.service.pipeline`).
 
     ``requested`` True or False decides; None: when there are two cores to use, the
     input is long enough to pay for the worker, and no ``on_block`` callback wants

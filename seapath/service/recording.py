@@ -7,7 +7,7 @@ its receive time, to rotating files under ``[log] directory``; disk use is
 bounded; a full or failing disk is reported and never stops navigation; and
 :func:`replay_recording` feeds the chunks through the same
 :class:`~seapath.io.inputs.InputPipeline` and
-:class:`~seapath.processor.Processor` with the same step boundaries, which
+:class:`~seapath.service.processor.Processor` with the same step boundaries, which
 gives a solution file identical to the live run's.
 
 File layout (``<directory>/recording-<UTC stamp>/part-00001.sprec``, ...):
@@ -56,12 +56,14 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
-from . import calfile, config as config_mod, health
-from .errors import InputFormatError
-from .io.inputs import InputPipeline, InputSpec
-from .io.transports import DATA, PPS, Chunk
-from .processor import ImuArrays, Processor, SolutionBlock
-from .solution import SolutionWriter
+from seapath import config as config_mod
+from seapath.calibration import calfile
+from seapath.errors import InputFormatError
+from seapath.io.inputs import InputPipeline, InputSpec
+from seapath.io.transports import DATA, PPS, Chunk
+from seapath.outputs.solution import SolutionWriter
+from seapath.service import health
+from seapath.service.processor import ImuArrays, Processor, SolutionBlock
 
 log = logging.getLogger(__name__)
 MAGIC = b"SEAPATH-RECORDING 1\n"

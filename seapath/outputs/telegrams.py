@@ -5,7 +5,7 @@ telegram has its own conventions (heave + down in ``$PSXN,23``, + up in TSS1,
 EM and PHLIN; TSS roll in TSS1/EM; knots in RMC/VTG) and its own invalid
 form. The conversions live in the codec modules of :mod:`seapath.io`, next
 to their field tables; this module picks the values from the
-:class:`~seapath.processor.Snapshot`, decides validity, and frames the bytes
+:class:`~seapath.service.processor.Snapshot`, decides validity, and frames the bytes
 (CR LF after every text telegram, none after the EM binary datagrams).
 
 Validity (``valid`` below) decides the invalid form, or nothing at all when
@@ -15,8 +15,8 @@ the port says ``invalid_data = "omit"``:
 * heading (HDT, THS): the heading is known (aided or initialised);
 * attitude (PSXN,23/24, PASHR, PRDID, PHTRO, TSS1, EM): levelled, finite roll;
 * nothing is valid while the solution health is INVALID (the IMU stopped:
-  :mod:`seapath.health`); the daemon keeps sending the invalid forms on the wall clock;
-* quality fields follow :func:`~seapath.processor.psxn20_quality`: ``$PSXN,20``
+  :mod:`seapath.service.health`); the daemon keeps sending the invalid forms on the wall clock;
+* quality fields follow :func:`~seapath.service.processor.psxn20_quality`: ``$PSXN,20``
   flags, the TSS1 status letter (``F`` only with roll/pitch flag 0, else ``f``), the
   EM3000 status byte (0x90/0x91/0xA0); GGA quality 6 while coasting without GNSS;
 * ``$PSXN,20`` is always valid (it *is* the quality report); ``$PSXN,21,1``
@@ -31,9 +31,9 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
-from .io import ashtech, em_attitude, ixblue, nmea, psxn, rdi, tss1
-from .fusion.types import Health, Status
-from .processor import Snapshot, psxn20_quality
+from seapath.fusion.types import Health, Status
+from seapath.io import ashtech, em_attitude, ixblue, nmea, psxn, rdi, tss1
+from seapath.service.processor import Snapshot, psxn20_quality
 
 NAN = math.nan
 BINARY = frozenset({"EM3000", "EM1000"})

@@ -8,7 +8,7 @@ the sensors are, and must never wait for a sensor. Two sources give it that:
 * :class:`LiveSource`: one reader thread per ``[[input]]`` (serial, UDP, TCP,
   file; :mod:`seapath.io.transports`) fills a bounded queue; each step drains
   every queue without blocking, records the chunks raw
-  (:mod:`seapath.recording`) and passes them through the deterministic
+  (:mod:`seapath.service.recording`) and passes them through the deterministic
   :class:`~seapath.io.inputs.InputPipeline`.
 
 :class:`SimulatorEmitter` is the other end of a live installation for tests
@@ -28,17 +28,17 @@ import time
 from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
-from .config import Config, ConfigError, InputSection, SourceSection
-from .io.imu_frame import ImuFrameEncoder, datagram_is_frames
-from .io.nmea_frame import datagram_is_sentences
-from .io.inputs import InputPipeline
-from .io.transports import (DATA, FileReader, InputReader, SerialReader, TcpClientReader, TcpServerReader,
-                            UdpReader)
-from .health import last_arrivals
-from .processor import ImuArrays
-from .recording import RecordingWriter, config_record, imu_arrays, input_specs
-from .sim.scenarios import SCENARIOS
-from .sim.simulator import LiveSimulator
+from seapath.config import Config, ConfigError, InputSection, SourceSection
+from seapath.io.imu_frame import ImuFrameEncoder, datagram_is_frames
+from seapath.io.inputs import InputPipeline
+from seapath.io.nmea_frame import datagram_is_sentences
+from seapath.io.transports import (DATA, FileReader, InputReader, SerialReader, TcpClientReader, TcpServerReader,
+                                   UdpReader)
+from seapath.service.health import last_arrivals
+from seapath.service.processor import ImuArrays
+from seapath.service.recording import RecordingWriter, config_record, imu_arrays, input_specs
+from seapath.sim.scenarios import SCENARIOS
+from seapath.sim.simulator import LiveSimulator
 
 log = logging.getLogger(__name__)
 _PARITY = {"none": "N", "even": "E", "odd": "O", "mark": "M", "space": "S"}

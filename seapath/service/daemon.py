@@ -10,13 +10,13 @@ stderr. One loop step:
    and time-stamped by :mod:`seapath.io.inputs`): at 200 Hz that is one IMU
    sample per step. The simulator gives 50 ms blocks of IMU arrays and
    time-tagged NMEA lines, decoded here (counted rejections, never fatal);
-2. push them through the :class:`~seapath.processor.Processor` (same as replay);
-3. update the health states (:mod:`seapath.health`: per sensor and for the
+2. push them through the :class:`~seapath.service.processor.Processor` (same as replay);
+3. update the health states (:mod:`seapath.service.health`: per sensor and for the
    solution) and put them into the snapshot;
 4. write each output port's telegrams that fell due (sensor time base); while
    the IMU is INVALID the invalid forms go on at their rates on the wall clock;
 5. only then let the processor take the smoother's answer to this block
-   (:meth:`~seapath.processor.Processor.settle`, a bounded wait for the smoother
+   (:meth:`~seapath.service.processor.Processor.settle`, a bounded wait for the smoother
    process), so that wait is never between a sample and its telegram;
 6. write the solution CSV under ``logs/`` (flushed every second), queue the zenoh
    publications, refresh the status line; the simulator sleeps until the wall
@@ -48,19 +48,21 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from . import calfile, config as config_mod, health as health_mod
-from .fusion.types import Health
-from .health import SolutionHealth
-from .io.codec import DEG_PER_RAD
-from .io.inputs import InputPipeline
-from .io.nmea_in import NmeaDecoder, NmeaGnssAssembler
-from .outputs import Publisher, check_section
-from .processor import Processor, Snapshot, SolutionBlock
-from .recording import NavStepper, build_health, gnss_inputs, input_specs
-from .scheduling import RealtimeThreads, WakeLatency
-from .solution import DelayedWriter, SolutionWriter, delayed_path
-from .sources import LiveSource, SimulatorSource, SourceBlock, make_reader
-from .zenoh_link import ZenohLink, check_zenoh
+from seapath import config as config_mod
+from seapath.calibration import calfile
+from seapath.fusion.types import Health
+from seapath.io.codec import DEG_PER_RAD
+from seapath.io.inputs import InputPipeline
+from seapath.io.nmea_in import NmeaDecoder, NmeaGnssAssembler
+from seapath.outputs.ports import Publisher, check_section
+from seapath.outputs.solution import DelayedWriter, SolutionWriter, delayed_path
+from seapath.outputs.zenoh_link import ZenohLink, check_zenoh
+from seapath.service import health as health_mod
+from seapath.service.health import SolutionHealth
+from seapath.service.processor import Processor, Snapshot, SolutionBlock
+from seapath.service.recording import NavStepper, build_health, gnss_inputs, input_specs
+from seapath.service.scheduling import RealtimeThreads, WakeLatency
+from seapath.service.sources import LiveSource, SimulatorSource, SourceBlock, make_reader
 
 log = logging.getLogger(__name__)
 WATCHDOG_S = 0.01             # live inputs: health checked at least this often without data
@@ -303,7 +305,7 @@ class Daemon:
     # ---------------------------------------------------------------- health
     def feed_health(self, source: SimulatorSource | LiveSource, proc: Processor, block: SourceBlock,
                     events: list) -> None:
-        """Tell the sensors' state machines what this step brought (see :mod:`seapath.health`)."""
+        """Tell the sensors' state machines what this step brought (see :mod:`seapath.service.health`)."""
         assert self.states is not None
         if isinstance(source, LiveSource):
             if self._feed is None:

@@ -67,10 +67,10 @@ from typing import Any, Callable
 import numpy as np
 import zenoh
 
-from . import __version__, config as config_mod
-from .errors import ConfigError
-from .io.codec import DEG_PER_RAD
-from .processor import SolutionBlock, Snapshot
+from seapath import __version__, config as config_mod
+from seapath.errors import ConfigError
+from seapath.io.codec import DEG_PER_RAD
+from seapath.service.processor import SolutionBlock, Snapshot
 
 log = logging.getLogger(__name__)
 PAYLOAD_VERSION = 1

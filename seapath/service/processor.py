@@ -27,15 +27,15 @@ from typing import Any, Iterable
 import numpy as np
 from numpy.typing import NDArray
 
-from . import config as config_mod
-from .fusion.heave import RealtimeHeave
-from .gnss_aiding import GnssAiding, make_link
-from .fusion.lever import MotionBlock, MotionPoints, snapshot_values
-from .fusion.mru import Mru
-from .fusion.rotation import quat_to_dcm_point
-from .fusion.navigator import QUALITY_DR, QUALITY_NONE, PositionTracker
-from .fusion.plausible import bad_times, held_increments, imu_problems, record_problem
-from .fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading, Health, SpeedLog, Status, UtcTime
+from seapath import config as config_mod
+from seapath.fusion.heave import RealtimeHeave
+from seapath.fusion.lever import MotionBlock, MotionPoints, snapshot_values
+from seapath.fusion.mru import Mru
+from seapath.fusion.navigator import QUALITY_DR, QUALITY_NONE, PositionTracker
+from seapath.fusion.plausible import bad_times, held_increments, imu_problems, record_problem
+from seapath.fusion.rotation import quat_to_dcm_point
+from seapath.fusion.types import CourseOverGround, GnssFix, GnssVelocity, Heading, Health, SpeedLog, Status, UtcTime
+from seapath.service.gnss_aiding import GnssAiding, make_link
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -131,7 +131,7 @@ class Snapshot:
     heave_divergence_m: float = math.nan
     heave_divergence_alarm: bool = False
     points: dict = field(default_factory=dict)   # name -> {"heave": ..., "lat": ...} (fusion.lever.snapshot_values)
-    health: Health = Health.NOMINAL       # solution health (seapath.health; the daemon sets it)
+    health: Health = Health.NOMINAL       # solution health (seapath.service.health; the daemon sets it)
     imu_health: Health = Health.NOMINAL   # the IMU's health: DEGRADED reduces the attitude flags
     integrity: Health = Health.NOMINAL    # the estimator's own consistency (fusion.integrity): NOMINAL or DEGRADED
     integrity_reason: str = ""
@@ -156,7 +156,7 @@ class MotionChain:
     estimate once designed) and then :meth:`rest` (surge/sway, delayed heave,
     monitoring points). Nothing here feeds back into the MRU, the navigator or the
     smoother, so the chain may run behind them, in this process or another one
-    (``seapath.pipeline``), with the same bits as long as it sees the same segments.
+    (``seapath.service.pipeline``), with the same bits as long as it sees the same segments.
     """
 
     def __init__(self, cfg: config_mod.Config) -> None:
@@ -216,7 +216,7 @@ class Processor:
         """``export_motion``: leave the downstream chain (:class:`MotionChain`) to the caller.
         Blocks then leave :meth:`push` with ``heave``/``heave_rate`` NaN and ``motion`` None;
         :meth:`take_motion_inputs` gives, per segment, what the chain needs beyond the block's
-        columns (``seapath.pipeline`` runs it in a second process), and none is built here
+        columns (``seapath.service.pipeline`` runs it in a second process), and none is built here
         (0.1 s of filter design). Nothing in the chain feeds back, so the MRU, navigator and
         smoother are unchanged."""
         self.cfg = cfg

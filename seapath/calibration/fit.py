@@ -3,7 +3,7 @@
 Problem: guide the burn-in (a plan that makes all 30 parameters per triad observable),
 read the recorded session, fit the a-priori compensation (:mod:`seapath.fusion.calfit`),
 use the residues for quality control (operator errors, faulty sensors) and write the
-calibration file the MRU core loads (:mod:`seapath.calfile`).
+calibration file the MRU core loads (:mod:`seapath.calibration.calfile`).
 
 Session directory (written by the rate-table software, or by :mod:`seapath.sim.calsession`):
 
@@ -34,15 +34,15 @@ from typing import IO
 import numpy as np
 from numpy.typing import NDArray
 
-from .calfile import dump_calibration, load_calibration
-from .errors import SeapathError
-from .fusion import DEG, calfit, rotation
-from .fusion.calibration import ImuCalibration, MagCalibration, TriadCalibration
-from .sim import calsession
+from seapath.calibration.calfile import dump_calibration, load_calibration
+from seapath.errors import SeapathError
+from seapath.fusion import DEG, calfit, rotation
+from seapath.fusion.calibration import ImuCalibration, MagCalibration, TriadCalibration
+from seapath.sim import calsession
 
 Array = NDArray[np.float64]
 
-from .calplan import (  # noqa: F401 - the plan and session API, re-exported
+from seapath.calibration.plan import (  # noqa: F401 - the plan and session API, re-exported
     SCHEDULE_COLUMNS,
     FACES,
     CORNER_PITCH_DEG,
@@ -410,7 +410,7 @@ def _fit_command(args: argparse.Namespace, out: IO[str], err: IO[str]) -> int:
         Path(args.report).write_text(json.dumps(report_dict(fit), indent=1) + "\n", encoding="utf-8")
     if fit.passed or args.force:
         path = write_calibration(fit, args.out or Path("config") / f"calibration-{fit.calibration.serial}.toml")
-        err.write(f"wrote {path} (read back by seapath.calfile.load_calibration: identical)\n")
+        err.write(f"wrote {path} (read back by seapath.calibration.calfile.load_calibration: identical)\n")
     else:
         err.write("quality control failed: calibration file not written (--force writes it anyway)\n")
     return 0 if fit.passed else 1

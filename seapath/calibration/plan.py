@@ -1,6 +1,6 @@
 """Factory calibration, part 1: the plan, the schedule and the session files.
 
-See :mod:`seapath.calibrate` for the procedure (seed paper section 5) and the session
+See :mod:`seapath.calibration.fit` for the procedure (seed paper section 5) and the session
 directory format; this module builds the rate/temperature plan, reads and writes the
 schedule, reads session directories and cuts the IMU record into segments.
 """
@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import ConfigError, InputFormatError, SeapathError
-from .fusion import DEG, calfit, earth, rotation
-from .io.textfiles import ImuColumns, read_imu
+from seapath.errors import ConfigError, InputFormatError, SeapathError
+from seapath.fusion import DEG, calfit, earth, rotation
+from seapath.io.textfiles import ImuColumns, read_imu
 
 Array = NDArray[np.float64]
 SCHEDULE_COLUMNS = "name t_start_s t_end_s setpoint_C roll_deg pitch_deg yaw_deg table_rate_deg_s".split()
@@ -110,7 +110,7 @@ def plan_segments(plan: CalibrationPlan = CalibrationPlan(), t0_s: float = 0.0) 
 
 def schedule_text(segments: list[Segment]) -> str:
     """The schedule file (format in the module docstring)."""
-    lines = ["# seapath calibration schedule (seapath/calibrate.py): one segment per line",
+    lines = ["# seapath calibration schedule (seapath/calibration/fit.py): one segment per line",
              "# attitude: IMU in the table's level frame (NED) at t_start; the table turns about the local",
              "# vertical, + clockwise seen from above",
              "# columns: " + " ".join(SCHEDULE_COLUMNS)]

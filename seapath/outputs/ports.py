@@ -36,9 +36,9 @@ from typing import Any, TextIO
 
 import serial
 
-from .config import ConfigError, OutputSection
-from .io import iec450
-from .telegrams import NOT_NMEA, TELEGRAMS, PortOptions, Telegram, TelegramContext, compose_telegrams
+from seapath.config import ConfigError, OutputSection
+from seapath.io import iec450
+from seapath.outputs.telegrams import NOT_NMEA, TELEGRAMS, PortOptions, Telegram, TelegramContext, compose_telegrams
 
 log = logging.getLogger(__name__)
 _PARITY = {"none": "N", "even": "E", "odd": "O", "mark": "M", "space": "S"}

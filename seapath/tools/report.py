@@ -5,7 +5,7 @@ what the unit did: attitude, real-time against delayed heave, the track, the
 estimated standard deviations, the attitude status, the GGA quality and the
 health of each sensor over time, and, when the truth is known (simulator
 ``truth.csv``), the errors against it. ``seapath report`` draws these from the
-solution CSV (format: :mod:`seapath.solution`), the smoother's lagged estimates
+solution CSV (format: :mod:`seapath.outputs.solution`), the smoother's lagged estimates
 ``<solution>-delayed.csv`` when it lies beside it, and an optional truth file.
 
 Assumptions: the solution and truth files are CSV with a header row, ``t`` in
@@ -33,8 +33,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .errors import InputFormatError, SeapathError
-from .fusion.types import Status
+from seapath.errors import InputFormatError, SeapathError
+from seapath.fusion.types import Status
 
 Columns = dict[str, np.ndarray]
 NUMERIC = ("t", "lat", "lon", "h", "roll", "pitch", "heading", "heave", "sigma_roll", "sigma_pitch", "sigma_heading",

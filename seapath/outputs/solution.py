@@ -10,7 +10,7 @@ about north, east and down in degrees (about the body axes for small tilts);
 ``sigma_horizontal`` is the horizontal position 1-sigma [m]; ``quality`` is the GGA
 quality (0 invalid, 1/2/4/5 GNSS, 6 dead reckoning); ``status`` is the attitude
 state (LEVELLING, ALIGNING, NOMINAL); ``health`` the solution's health state
-(:mod:`seapath.health`: ABSENT, ALIGNING, NOMINAL, DEGRADED, INVALID; on the host
+(:mod:`seapath.service.health`: ABSENT, ALIGNING, NOMINAL, DEGRADED, INVALID; on the host
 clock live, on sensor time in a replay). Unknown values are empty fields.
 
 Then the motion columns (:mod:`seapath.fusion.lever`; metres, m/s, seconds; heave + down)::
@@ -37,9 +37,9 @@ from typing import TextIO
 
 import numpy as np
 
-from .fusion.lever import POINT_QUANTITIES, MotionBlock, point_columns
-from .fusion.rotation import dcm_to_euler
-from .processor import SolutionBlock
+from seapath.fusion.lever import POINT_QUANTITIES, MotionBlock, point_columns
+from seapath.fusion.rotation import dcm_to_euler
+from seapath.service.processor import SolutionBlock
 
 BASE_COLUMNS = ("t", "lat", "lon", "h", "vn", "ve", "vd", "roll", "pitch", "heading", "heave", "heave_rate",
                 "sigma_roll", "sigma_pitch", "sigma_heading", "sigma_horizontal", "quality", "status", "health")

@@ -8,7 +8,7 @@ subscribes and queries: it never publishes, so it cannot change a unit.
 It opens a zenoh peer session that listens nowhere, connects to the given
 endpoints (default the loopback unit, ``tcp/127.0.0.1:7448``) with multicast
 scouting off, subscribes to ``<prefix>/**`` (the payloads of
-:mod:`seapath.zenoh_link`, version 1) and to the units' liveliness tokens.
+:mod:`seapath.outputs.zenoh_link`, version 1) and to the units' liveliness tokens.
 :func:`render` turns the state into one screen (pure, tested); :class:`Console`
 refreshes it in place with ANSI escapes, or with ``--once --json`` prints one
 sample of each key per unit and exits.
@@ -25,7 +25,7 @@ from typing import Any, Sequence, TextIO
 
 import zenoh
 
-from .zenoh_link import PAYLOAD_VERSION
+from seapath.outputs.zenoh_link import PAYLOAD_VERSION
 
 DEFAULT_CONNECT = ("tcp/127.0.0.1:7448",)
 KEYS = ("attitude", "nav", "heave", "status")

@@ -2,14 +2,14 @@
 
 Problem: a replay is one thread of Python, and on a machine with two cores half
 of the machine idles. The chain after the MRU core, the navigator and the
-smoother (:class:`~seapath.processor.MotionChain`: real-time heave, surge/sway,
+smoother (:class:`~seapath.service.processor.MotionChain`: real-time heave, surge/sway,
 delayed heave, monitoring points) and the formatting of the solution CSV feed
 nothing back, so they can run one block behind in a second process: the main
 process parses, runs the MRU core, the navigator and the smoother with its
 feedback; the worker completes each block and writes it.
 
 Assumptions: the worker sees the processor's segments exactly (the block's
-columns plus :class:`~seapath.processor.MotionInputs` per segment), so it makes
+columns plus :class:`~seapath.service.processor.MotionInputs` per segment), so it makes
 the same calls with the same arrays as the in-process path and the CSV is the same
 bytes (``tests/test_replay_pipeline.py``).
 
@@ -30,11 +30,11 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-from . import config as config_mod
-from .errors import SeapathError
-from .lifeline import exit_with_parent
-from .processor import MotionChain, MotionInputs, SolutionBlock
-from .solution import SolutionWriter
+from seapath import config as config_mod
+from seapath.errors import SeapathError
+from seapath.outputs.solution import SolutionWriter
+from seapath.service.lifeline import exit_with_parent
+from seapath.service.processor import MotionChain, MotionInputs, SolutionBlock
 
 log = logging.getLogger(__name__)
 PIPE_BYTES = 1 << 20          # about five blocks of 1000 epochs in flight (Linux default max pipe size)

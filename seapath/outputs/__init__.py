@@ -1,0 +1,1 @@
+"""What leaves the service: output ports, telegram composition, the solution files, zenoh."""

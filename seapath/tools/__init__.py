@@ -1,0 +1,1 @@
+"""User tools beside the daemon: the terminal console and the solution report."""
