@@ -33,7 +33,7 @@ estimate of the latest is returned.
 Outliers: each fix, velocity and heading is gated on its normalised innovation
 against the IMU prediction and rejected (counted) beyond ``gate_sigma``; what
 passes goes in with a Huber kernel. Pitfalls of gtsam 4.3 from Python that this
-code avoids are numbered P1-P14 in ``shared/GTSAM_NOTES.md``.
+code avoids are cited as P1-P14: docs/ARCHITECTURE.md, "gtsam 4.3 from Python".
 """
 from __future__ import annotations
 
