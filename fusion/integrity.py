@@ -1,7 +1,7 @@
 """Solution integrity: does the accuracy the estimator states hold? From its own consistency.
 
 Problem: a navigation solution is trusted only if it is right *and knows when it is
-not*. The sensors' health (:mod:`seapath.health`) says whether data arrive; it cannot
+not*. The sensors' health (:mod:`seapath.service.health`) says whether data arrive; it cannot
 see a smoother that accepts fixes while the lever arm is missing, a heading that GNSS
 alone has not yet made observable, or a smoother that has stopped producing estimates.
 This monitor judges the GNSS smoother from what it measures of itself, over a sliding
@@ -24,7 +24,7 @@ against the stated accuracy:
   its least trustworthy, and an empty window argues for nothing: ALIGNING (DEGRADED
   after a restart) until the innovations have been seen.
 * **liveness**: fixes arriving and no estimate for ``stale_s``: the smoother is stuck
-  (the caller also restarts it, :class:`seapath.gnss_aiding.GnssAiding`).
+  (the caller also restarts it, :class:`seapath.service.gnss_aiding.GnssAiding`).
 * **restarts**: for ``restart_hold_s`` after the smoother restarted (divergence, an IMU
   gap, a failed update), and after an IMU gap in the MRU core, the solution re-converges.
 * **the antenna lever arm** (estimated online by the smoother): a configured one that

@@ -26,7 +26,7 @@ class Status(StrEnum):
 
 
 class Health(StrEnum):
-    """A health verdict: of a sensor or of the solution (:mod:`seapath.health`), and the
+    """A health verdict: of a sensor or of the solution (:mod:`seapath.service.health`), and the
     estimator's own consistency (:mod:`seapath.fusion.integrity`, which uses ALIGNING,
     NOMINAL and DEGRADED). Written as the ``health`` column and on zenoh."""
 
