@@ -204,6 +204,28 @@ class MotionConfig:
                 raise ValueError(f"MotionConfig.points[{name!r}]: expected 3 finite metres, found {r!r}")
 
 
+@dataclass(frozen=True)
+class NavSegment:
+    """A run of the navigation solution at the IMU, one row per epoch: what the motion at
+    the CG and the monitoring points is made of (:meth:`MotionPoints.update_rest`).
+
+    ``t`` (N,) [s]; ``roll``, ``pitch``, ``heading`` (N,) [rad]; ``rate_b`` (N, 3) the
+    compensated body rate [rad/s]; ``f_n`` (N, 3) specific force in n [m/s^2]; ``lat``,
+    ``lon`` (N,) [rad]; ``h`` (N,) [m]; ``vel_n`` (N, 3) NED [m/s].
+    """
+
+    t: Array
+    roll: Array
+    pitch: Array
+    heading: Array
+    rate_b: Array
+    f_n: Array
+    lat: Array
+    lon: Array
+    h: Array
+    vel_n: Array
+
+
 @dataclass
 class MotionBlock:
     """Per IMU epoch (N,) at the IMU, and (N, P) per point (``names``); heave + down, metres, m/s, rad."""
@@ -445,8 +467,8 @@ class MotionPoints:
         here); in auto mode the block's ``heave``/``heave_rate`` become the adaptive
         estimate once designed.
         """
-        heave, heave_rate, _ = self.update_heave(t, a_down, heave, heave_rate)
-        return self.update_rest(t, roll, pitch, heading, rate_b, f_n, lat, lon, h, vel_n)
+        self.update_heave(t, a_down, heave, heave_rate)
+        return self.update_rest(NavSegment(t, roll, pitch, heading, rate_b, f_n, lat, lon, h, vel_n))
 
     def update_heave(self, t: Array, a_down: Array, heave: Array, heave_rate: Array) -> tuple[Array, Array, Array]:
         """The first part of :meth:`update`: the heave at the IMU (adaptive once designed) and its rate.
@@ -460,9 +482,10 @@ class MotionPoints:
         self._heave_out = self._adapt("down", t, a_down, heave, heave_rate)
         return self._heave_out
 
-    def update_rest(self, t: Array, roll: Array, pitch: Array, heading: Array, rate_b: Array, f_n: Array,
-                    lat: Array, lon: Array, h: Array, vel_n: Array) -> MotionBlock:
+    def update_rest(self, seg: NavSegment) -> MotionBlock:
         """The rest of :meth:`update` for the block given to :meth:`update_heave` just before."""
+        t, roll, pitch, heading, rate_b, f_n = seg.t, seg.roll, seg.pitch, seg.heading, seg.rate_b, seg.f_n
+        lat, lon, h, vel_n = seg.lat, seg.lon, seg.h, seg.vel_n
         n, ok = t.size, np.isfinite(roll)
         acc = {"north": np.where(ok, f_n[:, 0], math.nan), "east": np.where(ok, f_n[:, 1], math.nan)}
         delayed = {"down": self._delayed_down, **{ax: self.delayed[ax].update(t, acc[ax]) for ax in AXES[1:]}}

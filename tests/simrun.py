@@ -9,13 +9,12 @@ def transit_processor(seed: int, smoother: str, defer_motion: bool) -> tuple[Any
     """``(source, processor, nmea_decoder, gnss_assembler)`` for the simulated transit, as the daemon builds them."""
     from seapath import config as config_mod
     from seapath.io.nmea_in import NmeaDecoder, NmeaGnssAssembler
-    from seapath.service.processor import Processor
+    from seapath.service.processor import Processor, RunOptions
     from seapath.service.sources import SimulatorSource
 
     cfg = config_mod.Config()
     src = SimulatorSource(replace(cfg.source, scenario="transit", seed=seed))
-    proc = Processor(src.adjust_config(cfg), None, smoother=smoother)
-    proc.defer_motion = defer_motion
+    proc = Processor(src.adjust_config(cfg), None, smoother=smoother, run=RunOptions(defer_motion=defer_motion))
     return src, proc, NmeaDecoder(), NmeaGnssAssembler()
 
 

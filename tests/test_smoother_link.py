@@ -51,6 +51,7 @@ def test_interrupt_ends_the_wait_and_the_answer_comes_later(link: ProcessSmoothe
 def test_late_answer_applied_at_the_next_settle_without_a_new_batch(link: ProcessSmoother) -> None:
     aiding = GnssAiding.__new__(GnssAiding)          # only the settle schedule is exercised
     aiding.link, aiding.wait_s, aiding._due, aiding._ready = link, 0.0, [], False
+    aiding.journal = aiding.script = None
     aiding._t_posted = aiding._t_checked = 12.0
     aiding.mru = SimpleNamespace(t_prev=12.5)
     applied: list[tuple[list, float]] = []

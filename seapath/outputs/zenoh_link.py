@@ -184,7 +184,10 @@ class _Item:
 class ZenohLink:
     """The unit's zenoh presence: publishers, queryables and liveliness token (see module doc)."""
 
-    def __init__(self, cfg: config_mod.Config, clock: Callable[[], float] = time.time) -> None:
+    def __init__(self, cfg: config_mod.Config, clock: Callable[[], float] = time.time,
+                 hold: Callable[[], bool] | None = None) -> None:
+        """``hold``: true while a sample is on its way to the telegrams (the daemon's); the
+        thread then sleeps between messages (:meth:`_yield`)."""
         self.cfg = cfg
         self.section: config_mod.ZenohSection = cfg.zenoh
         self.base = base_key(cfg)
@@ -199,7 +202,7 @@ class ZenohLink:
         self._next_status_t = -math.inf
         self._next_heave_t = -math.inf
         self._seq = {k: 0 for k in DATA_KEYS}
-        self.hold: Callable[[], bool] | None = None    # the daemon: a sample is on its way to the telegrams
+        self.hold = hold
         self._status_json = json.dumps({"v": PAYLOAD_VERSION, **self._ids, "state": "STARTING"})
         self._config_json = json.dumps({"v": PAYLOAD_VERSION, **self._ids,
                                         "config": config_mod.effective(cfg)}, default=str)

@@ -59,10 +59,10 @@ from seapath.outputs.solution import DelayedWriter, SolutionWriter, delayed_path
 from seapath.outputs.zenoh_link import ZenohLink, check_zenoh
 from seapath.service import health as health_mod
 from seapath.service.health import SolutionHealth
-from seapath.service.processor import Processor, Snapshot, SolutionBlock
-from seapath.service.recording import NavStepper, build_health, gnss_inputs, input_specs
+from seapath.service.processor import Processor, RunOptions, Snapshot, SolutionBlock
+from seapath.service.recording import NavStepper, build_health, input_specs
 from seapath.service.scheduling import RealtimeThreads, WakeLatency
-from seapath.service.sources import LiveSource, SimulatorSource, SourceBlock, make_reader
+from seapath.service.sources import LiveSource, SimulatorSource, Source, SourceBlock, make_reader
 
 log = logging.getLogger(__name__)
 WATCHDOG_S = 0.01             # live inputs: health checked at least this often without data
@@ -216,7 +216,6 @@ class Daemon:
         self.wake: WakeLatency | None = None          # [scheduling] cpu_wake_latency_us, held during run()
         self._activity: dict[str, tuple[int, int]] = {}
         self._proc: Processor | None = None
-        self._feed: health_mod.PipelineFeed | None = None
 
     def _install_signals(self) -> None:
         if threading.current_thread() is not threading.main_thread():
@@ -238,41 +237,26 @@ class Daemon:
         cfg = self.cfg
         cal_path = config_mod.calibration_path(cfg)
         calibration = calfile.load_calibration(cal_path) if cal_path else None
-        source: SimulatorSource | LiveSource = LiveSource(cfg, self.clock) if cfg.input \
+        source: Source = LiveSource(cfg, self.clock) if cfg.input \
             else SimulatorSource(cfg.source, block_s=0.05 if cfg.source.realtime else 0.5)
         cfg = source.adjust_config(cfg)
-        proc = Processor(cfg, calibration, smoother="process")     # gtsam holds the GIL: own process
+        proc = Processor(cfg, calibration, smoother="process", run=self._run_options(cfg, source))
         self._proc = proc
-        proc.defer_motion = source.live    # surge/sway, delayed heave, points: after the telegrams
-        if proc.gnss is not None and isinstance(source, LiveSource) and cfg.smoother.result_wait_yields:
-            proc.gnss.link.interrupt = source.imu_ready     # a new sample ends the wait for the smoother
-        if proc.gnss is not None:
-            # paced by the sensors (or the wall clock): a bounded wait that leaves the next sample its time;
-            # the simulator faster than real time: keep the replay-identical schedule
-            live = isinstance(source, LiveSource) or cfg.source.realtime
-            proc.gnss.wait_s = cfg.smoother.result_wait_ms / 1000.0 if live else 5.0
-            if getattr(source, "recorder", None) is not None:
-                proc.gnss.journal = []          # where each answer is applied goes into the recording
-        # live: health on the host clock at each step's drain (recorded: a replay gets the same states);
-        # the simulator (perhaps faster than real time): on sensor time
-        clock = (lambda: source.t_step) if isinstance(source, LiveSource) else (lambda: proc.snapshot.t)
-        self.states = build_health(cfg, clock)
+        self.states = build_health(cfg, source.health_clock(lambda: proc.snapshot.t))
         publisher = Publisher(cfg.output, self.stdout)
         writer = self._solution_writer()
-        self._link = ZenohLink(cfg) if cfg.zenoh.enabled else None
-        if self._link:
-            self._link.start()
         log.info("effective configuration: %s", config_mod.effective(cfg))
         loop = _Loop(self, cfg, source, proc, publisher, writer)
-        if self._link and isinstance(source, LiveSource):
+        if cfg.zenoh.enabled:
             # the zenoh thread pauses from an IMU sample's arrival until its telegrams are out
-            self._link.hold = lambda: loop.critical or source.imu_ready.is_set()
+            ready = source.imu_ready
+            self._link = ZenohLink(cfg, hold=None if ready is None else lambda: loop.critical or ready.is_set())
+            self._link.start()
         source.start()
         rt = RealtimeThreads(cfg.scheduling.realtime_priority, cfg.scheduling.realtime_cpu)
-        if isinstance(source, LiveSource):
-            # the loop (this thread) and the IMU reader, whose receive stamp starts the latency
-            imu = source.readers[source.pipeline.imu_index]
-            rt.apply([("loop", 0)] + ([(f"input {imu.name}", imu.native_id)] if imu.native_id else []))
+        threads = source.realtime_threads()
+        if threads:
+            rt.apply(threads)
         self.realtime = rt
         self.wake = WakeLatency(cfg.scheduling.cpu_wake_latency_us)
         self.wake.hold()
@@ -302,18 +286,25 @@ class Daemon:
                      self.latency.summary() if source.live else "n/a (simulator)")
         return 0
 
+    @staticmethod
+    def _run_options(cfg: config_mod.Config, source: Source) -> RunOptions:
+        """The processor as this loop steps it: surge/sway, delayed heave and points after the
+        telegrams when live; paced by the sensors (or the wall clock) a bounded wait for the
+        smoother that leaves the next sample its time, ended early by new IMU data; the simulator
+        faster than real time keeps the replay-identical schedule; the recording journals where
+        each answer is applied."""
+        paced = source.live or cfg.source.realtime
+        return RunOptions(defer_motion=source.live,
+                          smoother_wait_s=cfg.smoother.result_wait_ms / 1000.0 if paced else 5.0,
+                          smoother_interrupt=source.imu_ready if cfg.smoother.result_wait_yields else None,
+                          journal=source.recorder is not None)
+
     # ---------------------------------------------------------------- health
-    def feed_health(self, source: SimulatorSource | LiveSource, proc: Processor, block: SourceBlock,
-                    events: list) -> None:
+    def feed_health(self, source: Source, proc: Processor, block: SourceBlock, events: list) -> None:
         """Tell the sensors' state machines what this step brought (see :mod:`seapath.service.health`)."""
         assert self.states is not None
-        if isinstance(source, LiveSource):
-            if self._feed is None:
-                self._feed = health_mod.PipelineFeed(self.states, gnss_inputs(self.cfg))
-            unhealthy = proc.gnss.counters.get("smoother_unhealthy", 0) if proc.gnss is not None else 0
-            self._feed.step(source.t_step, source.pipeline.activity(), block.t_rx_last, unhealthy)
-        else:
-            health_mod.feed_records(self.states, block.imu.t if block.imu is not None else None, events)
+        unhealthy = proc.gnss.counters.get("smoother_unhealthy", 0) if proc.gnss is not None else 0
+        source.feed_health(self.states, block, events, unhealthy)
 
     def apply_health(self, s: Snapshot) -> str:
         """Evaluate the states; put the solution's and the IMU's into the snapshot."""
@@ -322,23 +313,11 @@ class Daemon:
         s.imu_health = self.states.imu.state
         return s.health
 
-    @staticmethod
-    def _nmea_counts(decoder: NmeaDecoder, source: SimulatorSource | LiveSource) -> tuple[int, int]:
-        """(accepted, rejected) NMEA sentences: the simulator's decoder, or every live input's."""
-        if not source.live:
-            return decoder.counts.get("accepted", 0), decoder.total - decoder.counts.get("accepted", 0)
-        ok = bad = 0
-        for inp in source.health()["inputs"].values():
-            counts = inp.get("sentences", {})
-            ok += counts.get("accepted", 0)
-            bad += sum(counts.values()) - counts.get("accepted", 0)
-        return ok, bad
-
-    def _log_health(self, source: SimulatorSource | LiveSource, publisher: Publisher) -> None:
+    def _log_health(self, source: Source, publisher: Publisher) -> None:
         """Refresh :attr:`health` and log it."""
         log.info("health: %s", self.refresh_health(source, publisher))
 
-    def refresh_health(self, source: SimulatorSource | LiveSource, publisher: Publisher) -> dict:
+    def refresh_health(self, source: Source, publisher: Publisher) -> dict:
         """:attr:`health` made anew (states, inputs, recording, outputs, latency, smoother), with
         ``t`` the sensor time it was made at; logged every minute, published with each zenoh status."""
         self.health = {"t": self._proc.snapshot.t if self._proc is not None else math.nan,
@@ -413,7 +392,7 @@ class _Collector:
 class _Loop:
     """The daemon's loop steps (module doc); one instance per :meth:`Daemon.run`."""
 
-    def __init__(self, d: Daemon, cfg: config_mod.Config, source: SimulatorSource | LiveSource,
+    def __init__(self, d: Daemon, cfg: config_mod.Config, source: Source,
                  proc: Processor, publisher: Publisher, writer: SolutionWriter | None) -> None:
         self.d, self.cfg, self.source, self.proc = d, cfg, source, proc
         self.publisher, self.writer = publisher, writer
@@ -454,8 +433,7 @@ class _Loop:
     def step(self) -> bool:
         """One loop step; True when ``--duration`` is reached."""
         d, source, proc, probe = self.d, self.source, self.proc, self.d.probe
-        if source.live:
-            source.wait(WATCHDOG_S)
+        source.wait(WATCHDOG_S)            # live: until data come; the simulator makes its block at once
         mark = probe.mark if probe is not None else _no_mark
         mark(1)
         self.critical = source.live
@@ -482,7 +460,7 @@ class _Loop:
         if sol is not None:
             sol.health = [s.health] * sol.t.size
         self._record(sol, s)
-        if proc.gnss is not None and getattr(self.source, "recorder", None) is not None:
+        if proc.gnss is not None and self.source.recorder is not None:
             self.source.recorder.write_applies(proc.gnss.take_journal())    # after the step's tick
         mark(6)
         return self._pace(s)
@@ -502,9 +480,8 @@ class _Loop:
             return
         if self.publisher.publish(s, bias) and self.source.live:
             self.d.latency.wrote(self.d.clock(), block.t_rx_imu if have_imu else math.nan)
-        if have_imu and isinstance(self.source, LiveSource):
-            imu_name = self.source.readers[self.source.pipeline.imu_index].name
-            self.d.latency.arrived(block.t_rx_imu, block.t_rx_last.get(imu_name, math.nan))
+        if have_imu and self.source.live:
+            self.d.latency.arrived(*self.source.imu_arrival(block))
 
     def _record(self, sol: Any, s: Snapshot) -> None:
         d, now = self.d, time.monotonic()
@@ -522,7 +499,7 @@ class _Loop:
             d._link.push(joined, s, lambda: d.refresh_health(self.source, self.publisher))
         if now - self.last_status >= self.cfg.log.status_interval_s:
             self.last_status = now
-            ok, bad = d._nmea_counts(self.decoder, self.source)
+            ok, bad = self.source.nmea_counts(self.decoder)
             line = status_line(s, ok, bad)
             d.stderr.write(("\r" + line + "\033[K") if self.tty else (line + "\n"))
             d.stderr.flush()

@@ -157,7 +157,8 @@ def _worker(cfg: SmootherConfig, inq: Any, outq: Any, cpus: frozenset[int] | Non
 class ProcessSmoother:
     """The smoother in its own process; never blocks the caller (see module doc)."""
 
-    def __init__(self, cfg: SmootherConfig, max_queue: int = 2000, cpus: frozenset[int] | None = None) -> None:
+    def __init__(self, cfg: SmootherConfig, max_queue: int = 2000, cpus: frozenset[int] | None = None,
+                 interrupt: Any = None) -> None:
         self.cfg, self.max_queue = cfg, max_queue
         self.cpus = cpus                 # the worker's CPUs (config.smoother_cpus), None: any
         self.dropped = 0
@@ -167,7 +168,7 @@ class ProcessSmoother:
         self._done: dict[int, list[SmootherEstimate]] = {}
         self._late_seqs: set[int] = set()
         self.last_seqs: list[int] = []   # the batches the last results() call returned answers of
-        self.interrupt: Any = None       # a threading.Event (new sensor data): set, it ends a wait early
+        self.interrupt: Any = interrupt  # a threading.Event (new sensor data): set, it ends a wait early
         self._start()
 
     def _start(self) -> None:
@@ -321,12 +322,18 @@ class GnssAiding:
     # A watchdog restart is journalled too, as (call, RESTARTED, why): the replay restarts its
     # smoother at the same call (a smoother process that died, or one that stopped answering).
     _settles = 0
-    journal: list[tuple[int, int, int]] | None = None
-    script: dict[int, list[tuple[int, int]]] | None = None
     RESTARTED = -2
     DIED, STUCK = 0, 1
 
-    def __init__(self, link: InlineSmoother | ProcessSmoother, mru: Mru, nav: PositionTracker) -> None:
+    def __init__(self, link: InlineSmoother | ProcessSmoother, mru: Mru, nav: PositionTracker,
+                 wait_s: float = 0.02, journal: bool = False,
+                 script: dict[int, list[tuple[int, int]]] | None = None) -> None:
+        """``wait_s``: how long :meth:`settle` waits for the smoother's answer (median 0.7 ms,
+        p99 6.5 ms in its own process); ``journal``: note where each answer is applied (a live
+        run's recording carries it); ``script``: apply them where such a journal says (the
+        replay of a recording; filled while the recording is read)."""
+        self.journal: list[tuple[int, int, int]] | None = [] if journal else None
+        self.script = script
         self.link = link
         self.mru = mru
         self.nav = nav
@@ -342,7 +349,7 @@ class GnssAiding:
         self._ready = False                             # the outbox is a batch: settle() sends it
         self._t_posted = -math.inf                      # the last IMU epoch in the outbox
         self._due: list[tuple[int, float]] = []         # (batch, its last IMU epoch) awaiting settle()
-        self.wait_s = 0.02          # how long to wait for the smoother's answer (median 0.7 ms, p99 6.5 ms)
+        self.wait_s = wait_s
         self._t_tilt = -math.inf
         self.max_coast_feedback_s = 2.0
         self._cov_att = np.eye(3) * (0.05 * DEG) ** 2
@@ -603,8 +610,9 @@ class GnssAiding:
         self.link.close()
 
 
-def make_link(cfg: SmootherConfig, mode: str, cpus: frozenset[int] | None = None) -> InlineSmoother | ProcessSmoother:
+def make_link(cfg: SmootherConfig, mode: str, cpus: frozenset[int] | None = None,
+              interrupt: Any = None) -> InlineSmoother | ProcessSmoother:
     """``mode`` "process": in a worker process on ``cpus`` (None: any); else in this one."""
     if mode == "process":
-        return ProcessSmoother(cfg, cpus=cpus)
+        return ProcessSmoother(cfg, cpus=cpus, interrupt=interrupt)
     return InlineSmoother(replace(cfg))

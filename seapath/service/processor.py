@@ -18,10 +18,9 @@ record had come before that sample.
 """
 from __future__ import annotations
 
-from dataclasses import replace
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Iterable
 
 import numpy as np
@@ -29,7 +28,7 @@ from numpy.typing import NDArray
 
 from seapath import config as config_mod
 from seapath.fusion.heave import RealtimeHeave
-from seapath.fusion.lever import MotionBlock, MotionPoints, snapshot_values
+from seapath.fusion.lever import MotionBlock, MotionPoints, NavSegment, snapshot_values
 from seapath.fusion.mru import Mru
 from seapath.fusion.navigator import QUALITY_DR, QUALITY_NONE, PositionTracker
 from seapath.fusion.plausible import bad_times, held_increments, imu_problems, record_problem
@@ -170,10 +169,9 @@ class MotionChain:
         heave, heave_rate, _ = self.motion.update_heave(t, a_down, heave, heave_rate)
         return heave, heave_rate
 
-    def rest(self, t: Array, roll: Array, pitch: Array, heading: Array, rate_b: Array, f_n: Array,
-             lat: Array, lon: Array, h: Array, vel_n: Array) -> MotionBlock:
+    def rest(self, seg: NavSegment) -> MotionBlock:
         """The rest of the segment given to :meth:`heave_at_imu` just before."""
-        return self.motion.update_rest(t, roll, pitch, heading, rate_b, f_n, lat, lon, h, vel_n)
+        return self.motion.update_rest(seg)
 
     def complete(self, block: SolutionBlock, segments: list[MotionInputs]) -> None:
         """Fill ``heave``, ``heave_rate`` and ``motion`` of a block made of ``segments`` (in order)."""
@@ -182,9 +180,9 @@ class MotionChain:
             i1 = i0 + seg.n
             t = block.t[i0:i1]
             block.heave[i0:i1], block.heave_rate[i0:i1] = self.heave_at_imu(t, seg.a_down)
-            motions.append(self.rest(t, block.roll[i0:i1], block.pitch[i0:i1], block.heading[i0:i1],
-                                     block.rate_b[i0:i1], seg.f_n, block.lat[i0:i1], block.lon[i0:i1],
-                                     block.h[i0:i1], block.vel_n[i0:i1]))
+            motions.append(self.rest(NavSegment(t, block.roll[i0:i1], block.pitch[i0:i1], block.heading[i0:i1],
+                                                block.rate_b[i0:i1], seg.f_n, block.lat[i0:i1], block.lon[i0:i1],
+                                                block.h[i0:i1], block.vel_n[i0:i1])))
             i0 = i1
         if i0 != block.t.size:
             raise ValueError(f"MotionChain.complete: segments of {i0} epochs for a block of {block.t.size}")
@@ -208,12 +206,34 @@ class MotionChain:
         return out_h, out_r
 
 
+@dataclass(frozen=True)
+class RunOptions:
+    """How a caller steps the :class:`Processor`; the defaults are a replay's.
+
+    * ``defer_motion`` (the daemon): a segment's surge/sway, delayed heave and monitoring
+      points are completed by :meth:`Processor.finish` after its telegrams, not in
+      :meth:`Processor.push` (the same numbers, ``tests/test_fast_paths.py``);
+    * ``smoother_wait_s``: how long :meth:`Processor.settle` waits for the smoother's answer;
+    * ``smoother_interrupt``: a ``threading.Event`` (new IMU data) that ends that wait early;
+    * ``journal``: note where each answer is applied (a live run's recording carries it);
+    * ``script``: apply the answers where such a journal says (the replay of a recording).
+    """
+
+    defer_motion: bool = False
+    smoother_wait_s: float = 0.02
+    smoother_interrupt: Any = None
+    journal: bool = False
+    script: dict[int, list[tuple[int, int]]] | None = None
+
+
 class Processor:
     """MRU core + heave + position tracker, fed in time order (see module doc)."""
 
     def __init__(self, cfg: config_mod.Config, calibration: Any = None,
-                 aiding: Iterable[str] | None = None, smoother: str = "inline", export_motion: bool = False) -> None:
-        """``export_motion``: leave the downstream chain (:class:`MotionChain`) to the caller.
+                 aiding: Iterable[str] | None = None, smoother: str = "inline", export_motion: bool = False,
+                 run: RunOptions = RunOptions()) -> None:
+        """``run``: how the caller steps it (:class:`RunOptions`; the defaults are a replay's).
+        ``export_motion``: leave the downstream chain (:class:`MotionChain`) to the caller.
         Blocks then leave :meth:`push` with ``heave``/``heave_rate`` NaN and ``motion`` None;
         :meth:`take_motion_inputs` gives, per segment, what the chain needs beyond the block's
         columns (``seapath.service.pipeline`` runs it in a second process), and none is built here
@@ -252,14 +272,14 @@ class Processor:
         self._last_rate_b: Array | None = None
         self._gaps_seen, self._t_gap = 0, -math.inf      # the MRU core's IMU gaps (_integrity)
         self._lever_from: Any = None                     # the estimate the snapshot's lever arm came from
-        self.defer_motion = False      # the daemon: finish() completes each segment after its telegrams
-        self._unfinished: tuple[SolutionBlock, tuple] | None = None
+        self.defer_motion = run.defer_motion
+        self._unfinished: tuple[SolutionBlock, NavSegment] | None = None
         self._to_smoother_imu: tuple[Array, Any] | None = None   # the last segment's increments, not yet handed over
         self._exported: list[MotionInputs] | None = [] if export_motion else None   # the chain runs elsewhere
         self.gnss: GnssAiding | None = None
         if "gnss" in self.aiding and cfg.smoother.enabled and smoother != "off":
-            self.gnss = GnssAiding(make_link(GnssAiding.config(cfg), smoother, config_mod.smoother_cpus(cfg)),
-                                   self.mru, self.nav)
+            link = make_link(GnssAiding.config(cfg), smoother, config_mod.smoother_cpus(cfg), run.smoother_interrupt)
+            self.gnss = GnssAiding(link, self.mru, self.nav, run.smoother_wait_s, run.journal, run.script)
 
     # ---------------------------------------------------------------- public
     def push(self, imu: ImuArrays, events: Iterable[Any] = ()) -> SolutionBlock:
@@ -367,9 +387,9 @@ class Processor:
         self.mru.finish_step()
         if self._unfinished is None:
             return
-        block, args = self._unfinished
+        block, seg = self._unfinished
         self._unfinished = None
-        block.motion = self.chain.rest(*args)
+        block.motion = self.chain.rest(seg)
         for key, value in snapshot_values(block.motion).items():
             setattr(self.snapshot, key, value)
 
@@ -531,8 +551,8 @@ class Processor:
         self._snap(block)
         if self._exported is not None:
             return block
-        self._unfinished = (block, (imu.t, mb.roll, mb.pitch, mb.heading, mb.rate_b, mb.f_n, nb.lat, nb.lon, nb.h,
-                                    nb.vel_n))
+        self._unfinished = (block, NavSegment(imu.t, mb.roll, mb.pitch, mb.heading, mb.rate_b, mb.f_n, nb.lat, nb.lon,
+                                              nb.h, nb.vel_n))
         if not self.defer_motion:
             self.finish()
         return block

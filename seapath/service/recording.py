@@ -63,7 +63,7 @@ from seapath.io.inputs import InputPipeline, InputSpec
 from seapath.io.transports import DATA, PPS, Chunk
 from seapath.outputs.solution import SolutionWriter
 from seapath.service import health
-from seapath.service.processor import ImuArrays, Processor, SolutionBlock
+from seapath.service.processor import ImuArrays, Processor, RunOptions, SolutionBlock
 
 log = logging.getLogger(__name__)
 MAGIC = b"SEAPATH-RECORDING 1\n"
@@ -377,11 +377,11 @@ def replay_recording(directory: str | Path, solution_path: str | Path,
     rec = open_recording(directory)
     cfg = cfg or recorded_config(rec)
     cal_path = config_mod.calibration_path(cfg)
-    proc = Processor(cfg, calfile.load_calibration(cal_path) if cal_path else None)
+    # the smoother's answers where the live run applied them (filled as the ticks are read)
+    run = RunOptions(script=rec.applies if rec.header.get("applies") else None)
+    proc = Processor(cfg, calfile.load_calibration(cal_path) if cal_path else None, run=run)
     ticks = rec.ticks()
     ahead = next(ticks, None)          # one tick read ahead: its APPLY records are the step before's
-    if proc.gnss is not None and rec.header.get("applies"):
-        proc.gnss.script = rec.applies          # the answers where the live run applied them
     pipeline = InputPipeline(input_specs(cfg))
     stepper = NavStepper(proc)
     report = RecordingReport()

@@ -26,17 +26,18 @@ import queue
 import threading
 import time
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable
+from typing import Any, Callable, Protocol
 
 from seapath.config import Config, ConfigError, InputSection, SourceSection
 from seapath.io.imu_frame import ImuFrameEncoder, datagram_is_frames
 from seapath.io.inputs import InputPipeline
+from seapath.io.nmea_in import NmeaDecoder
 from seapath.io.nmea_frame import datagram_is_sentences
 from seapath.io.transports import (DATA, FileReader, InputReader, SerialReader, TcpClientReader, TcpServerReader,
                                    UdpReader)
-from seapath.service.health import last_arrivals
+from seapath.service.health import PipelineFeed, SolutionHealth, feed_records, last_arrivals
 from seapath.service.processor import ImuArrays
-from seapath.service.recording import RecordingWriter, config_record, imu_arrays, input_specs
+from seapath.service.recording import RecordingWriter, config_record, gnss_inputs, imu_arrays, input_specs
 from seapath.sim.scenarios import SCENARIOS
 from seapath.sim.simulator import LiveSimulator
 
@@ -55,10 +56,50 @@ class SourceBlock:
     t_rx_last: dict[str, float] = field(default_factory=dict)   # per input name: its newest chunk's arrival
 
 
+class Source(Protocol):
+    """What the daemon loop needs of its sensors; the simulator and the configured inputs alike.
+
+    ``live``: paced by real sensors on the host clock (latency is measured, the loop sleeps
+    until data come); the simulator runs on sensor time. ``recorder``: the raw recording, if
+    any. ``imu_ready``: set when IMU data arrive (it ends a wait for the smoother early).
+    """
+
+    live: bool
+    recorder: RecordingWriter | None
+    imu_ready: threading.Event | None
+
+    def adjust_config(self, cfg: Config) -> Config: ...
+    def start(self) -> None: ...
+    def wait(self, timeout_s: float) -> bool: ...
+    def next_block(self) -> SourceBlock: ...
+    def records_after_telegrams(self) -> list[Any]: ...
+
+    def health_clock(self, sensor_time: Callable[[], float]) -> Callable[[], float]:
+        """The clock of the health states: the host's at each step's drain, or sensor time."""
+
+    def feed_health(self, states: SolutionHealth, block: SourceBlock, events: list[Any],
+                    smoother_unhealthy: int) -> None:
+        """Tell the sensors' state machines what this step brought."""
+
+    def realtime_threads(self) -> list[tuple[str, int]]:
+        """The threads real-time scheduling applies to: (name, native id; 0 = the loop)."""
+
+    def imu_arrival(self, block: SourceBlock) -> tuple[float, float]:
+        """Host times the oldest and the newest IMU chunk of the step arrived (nan: not live)."""
+
+    def nmea_counts(self, decoder: NmeaDecoder) -> tuple[int, int]:
+        """(accepted, rejected) NMEA sentences so far."""
+
+    def health(self) -> dict[str, Any]: ...
+    def close(self) -> None: ...
+
+
 class SimulatorSource:
     """The built-in simulator, read in blocks of ``block_s`` seconds of sensor time."""
 
     live = False
+    recorder = None
+    imu_ready = None
 
     def __init__(self, section: SourceSection, block_s: float = 0.05) -> None:
         if section.scenario not in SCENARIOS:
@@ -81,6 +122,28 @@ class SimulatorSource:
 
     def start(self) -> None:
         pass
+
+    def wait(self, timeout_s: float) -> bool:
+        """Never waits: the next block is made when asked for."""
+        return True
+
+    def health_clock(self, sensor_time: Callable[[], float]) -> Callable[[], float]:
+        return sensor_time          # perhaps faster than real time: health on sensor time
+
+    def feed_health(self, states: SolutionHealth, block: SourceBlock, events: list[Any],
+                    smoother_unhealthy: int) -> None:
+        feed_records(states, block.imu.t if block.imu is not None else None, events)
+
+    def realtime_threads(self) -> list[tuple[str, int]]:
+        return []
+
+    def imu_arrival(self, block: SourceBlock) -> tuple[float, float]:
+        return math.nan, math.nan
+
+    def nmea_counts(self, decoder: NmeaDecoder) -> tuple[int, int]:
+        """The counts of the loop's decoder, which decodes the simulator's lines."""
+        accepted = decoder.counts.get("accepted", 0)
+        return accepted, decoder.total - accepted
 
     def next_block(self) -> SourceBlock:
         b = self.sim.next_block(self.block_s)
@@ -152,6 +215,8 @@ class LiveSource:
             raise ConfigError(f"[[input]] role: {e}") from None
         self.clock = clock
         self.readers = [make_reader(sec, spec.name, clock, spec.frames) for sec, spec in zip(cfg.input, specs)]
+        self._feed: PipelineFeed | None = None
+        self._gnss_inputs = gnss_inputs(cfg)
         record = cfg.recording.enabled if record is None else record
         header = {"format": 1, "inputs": [s.__dict__ for s in specs], "config": config_record(cfg),
                   "applies": True}        # APPLY records: where the smoother's answers were applied
@@ -177,6 +242,35 @@ class LiveSource:
         ready = self.data_ready.wait(timeout_s)
         self.data_ready.clear()
         return ready
+
+    def health_clock(self, sensor_time: Callable[[], float]) -> Callable[[], float]:
+        """The host clock at each step's drain (recorded in the tick: a replay gets the same states)."""
+        return lambda: self.t_step
+
+    def feed_health(self, states: SolutionHealth, block: SourceBlock, events: list[Any],
+                    smoother_unhealthy: int) -> None:
+        """From the input pipeline's counts, dated by their arrival (:class:`PipelineFeed`)."""
+        if self._feed is None:
+            self._feed = PipelineFeed(states, self._gnss_inputs)
+        self._feed.step(self.t_step, self.pipeline.activity(), block.t_rx_last, smoother_unhealthy)
+
+    def realtime_threads(self) -> list[tuple[str, int]]:
+        """The loop (the calling thread) and the IMU reader, whose receive stamp starts the latency."""
+        imu = self.readers[self.pipeline.imu_index]
+        return [("loop", 0)] + ([(f"input {imu.name}", imu.native_id)] if imu.native_id else [])
+
+    def imu_arrival(self, block: SourceBlock) -> tuple[float, float]:
+        imu_name = self.readers[self.pipeline.imu_index].name
+        return block.t_rx_imu, block.t_rx_last.get(imu_name, math.nan)
+
+    def nmea_counts(self, decoder: NmeaDecoder) -> tuple[int, int]:
+        """Every live input's sentence counts (each input decodes its own)."""
+        ok = bad = 0
+        for inp in self.health()["inputs"].values():
+            counts = inp.get("sentences", {})
+            ok += counts.get("accepted", 0)
+            bad += sum(counts.values()) - counts.get("accepted", 0)
+        return ok, bad
 
     def next_block(self) -> SourceBlock:
         """Everything received since the last call (never blocks)."""
