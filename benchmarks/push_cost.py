@@ -31,7 +31,7 @@ import numpy as np
 from seapath import config as config_mod
 from seapath.fusion.lever import MotionBlock
 from seapath.io.nmea_in import NmeaDecoder, NmeaGnssAssembler
-from seapath.outputs.ports import Publisher
+from seapath.outputs.publisher import Publisher
 from seapath.service.processor import Processor, SolutionBlock
 from seapath.service.sources import SimulatorSource
 

@@ -45,6 +45,7 @@ import serial
 from seapath.io.pps import PpsCapture
 
 log = logging.getLogger(__name__)
+PARITY = {"none": "N", "even": "E", "odd": "O", "mark": "M", "space": "S"}   # config word -> pyserial letter
 Clock = Callable[[], float]
 DATA, PPS = "data", "pps"
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from seapath import config
-from seapath.outputs.ports import check_section
+from seapath.outputs.publisher import check_section
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = sorted((ROOT / "config" / "examples").glob("*.toml"))

@@ -18,7 +18,7 @@ import pytest
 
 from seapath.config import OutputSection
 from seapath.io.nmea import KNOT_MPS
-from seapath.outputs.ports import Publisher
+from seapath.outputs.publisher import Publisher
 from test_telegrams import worked_state
 
 pytestmark = pytest.mark.skipif(not (shutil.which("gpsd") and shutil.which("gpspipe")),

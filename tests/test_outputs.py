@@ -11,12 +11,12 @@ import time
 from seapath.config import OutputSection
 from seapath.io import iec450
 from seapath.io.transports import serial_pair
-from seapath.outputs.ports import Publisher, SerialPort, TcpServerPort, UdpPort, open_port
-from seapath.outputs.telegrams import Telegram
+from seapath.io.ports import SerialPort, TcpServerPort, UdpPort
+from seapath.outputs.publisher import Publisher, open_output
 from seapath.service.processor import Snapshot
 
 UTC = float(calendar.timegm((2024, 5, 14, 12, 34, 56)))
-HDT = Telegram("HDT", b"$INHDT,123.45,T*14\r\n")
+HDT = b"$INHDT,123.45,T*14\r\n"
 
 
 def test_udp_port_sends_one_datagram_per_telegram() -> None:
@@ -24,8 +24,8 @@ def test_udp_port_sends_one_datagram_per_telegram() -> None:
         rx.bind(("127.0.0.1", 0))
         rx.settimeout(1.0)
         port = UdpPort(OutputSection(kind="udp", address="127.0.0.1", port=rx.getsockname()[1]))
-        port.write([HDT, Telegram("X", b"$PSXN,20,0,0,0,0*3B\r\n")])
-        assert rx.recv(100) == HDT.data and rx.recv(100).startswith(b"$PSXN,20")
+        port.write([HDT, b"$PSXN,20,0,0,0,0*3B\r\n"])
+        assert rx.recv(100) == HDT and rx.recv(100).startswith(b"$PSXN,20")
         assert (port.sent, port.dropped) == (2, 0)
         port.close()
     b = UdpPort(OutputSection(kind="udp", broadcast=True, port=9))
@@ -41,8 +41,8 @@ def test_tcp_server_many_clients_slow_one_dropped_others_never_stall() -> None:
     slow.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)                   # never reads
     for r in readers:
         r.setblocking(False)
-    batch = [Telegram("PSXN23", b"$PSXN,23,2.50,-1.25,123.45,0.32*14\r\n")] * 10   # 360 bytes per write
-    per_write = sum(len(t.data) for t in batch)
+    batch = [b"$PSXN,23,2.50,-1.25,123.45,0.32*14\r\n"] * 10   # 360 bytes per write
+    per_write = sum(len(t) for t in batch)
     received = [0] * 3
     worst, dropped_at = 0.0, None
     for k in range(2000):                                                       # 720 kB per client
@@ -120,7 +120,7 @@ def test_serial_output_through_a_pty() -> None:
     port.write([HDT] * 3)
     got = b""
     t0 = time.monotonic()
-    while len(got) < 3 * len(HDT.data) and time.monotonic() - t0 < 3.0:
+    while len(got) < 3 * len(HDT) and time.monotonic() - t0 < 3.0:
         try:
             got += os.read(master, 1000)
         except BlockingIOError:
@@ -128,7 +128,7 @@ def test_serial_output_through_a_pty() -> None:
     port.close()
     os.close(master)
     os.close(slave)
-    assert got == HDT.data * 3 and (port.sent, port.dropped) == (3, 0)
+    assert got == HDT * 3 and (port.sent, port.dropped) == (3, 0)
 
 
 def test_publisher_rates_low_rate_list_and_restart_event(tmp_path) -> None:
@@ -145,10 +145,10 @@ def test_publisher_rates_low_rate_list_and_restart_event(tmp_path) -> None:
     assert text.count("$PSXN,21,1") == 1 and text.startswith("$PSXN,21,1*27\r\n")
 
 
-def test_open_port_rejects_binary_on_iec450_and_unknown_names() -> None:
+def test_open_output_rejects_binary_on_iec450_and_unknown_names() -> None:
     import pytest
     from seapath.config import ConfigError
     with pytest.raises(ConfigError, match="NMEA sentences only"):
-        open_port(OutputSection(kind="iec450", telegrams=("EM3000",)))
+        open_output(OutputSection(kind="iec450", telegrams=("EM3000",)))
     with pytest.raises(ConfigError, match="unknown NOPE"):
-        open_port(OutputSection(telegrams=("NOPE",)))
+        open_output(OutputSection(telegrams=("NOPE",)))

@@ -54,7 +54,7 @@ from seapath.fusion.types import Health
 from seapath.io.codec import DEG_PER_RAD
 from seapath.io.inputs import InputPipeline
 from seapath.io.nmea_in import NmeaDecoder, NmeaGnssAssembler
-from seapath.outputs.ports import Publisher, check_section
+from seapath.outputs.publisher import Publisher, check_section
 from seapath.outputs.solution import DelayedWriter, SolutionWriter, delayed_path
 from seapath.outputs.zenoh_link import ZenohLink, check_zenoh
 from seapath.service import health as health_mod

@@ -33,7 +33,7 @@ from seapath.io.imu_frame import ImuFrameEncoder, datagram_is_frames
 from seapath.io.inputs import InputPipeline
 from seapath.io.nmea_in import NmeaDecoder
 from seapath.io.nmea_frame import datagram_is_sentences
-from seapath.io.transports import (DATA, FileReader, InputReader, SerialReader, TcpClientReader, TcpServerReader,
+from seapath.io.transports import (DATA, PARITY, FileReader, InputReader, SerialReader, TcpClientReader, TcpServerReader,
                                    UdpReader)
 from seapath.service.health import PipelineFeed, SolutionHealth, feed_records, last_arrivals
 from seapath.service.processor import ImuArrays
@@ -42,7 +42,6 @@ from seapath.sim.scenarios import SCENARIOS
 from seapath.sim.simulator import LiveSimulator
 
 log = logging.getLogger(__name__)
-_PARITY = {"none": "N", "even": "E", "odd": "O", "mark": "M", "space": "S"}
 
 
 @dataclass
@@ -171,7 +170,7 @@ def make_reader(section: InputSection, name: str, clock: Callable[[], float] = t
         if not section.path:
             raise ConfigError(f"{where}: kind serial needs path (the device)")
         flow = section.flow_control
-        return SerialReader(name, section.path, section.baud, section.data_bits, _PARITY[section.parity],
+        return SerialReader(name, section.path, section.baud, section.data_bits, PARITY[section.parity],
                             section.stop_bits, flow == "rtscts", flow == "xonxoff",
                             "" if section.pps_line == "none" else section.pps_line, section.pps_edge, **kw)
     if section.pps_line != "none":
