@@ -598,15 +598,31 @@ def point_columns(mb: MotionBlock) -> dict[str, Array]:
     return out
 
 
-def snapshot_values(mb: MotionBlock | None) -> dict[str, object]:
-    """The newest epoch of a block as the processor's ``Snapshot`` fields (empty for no epochs)."""
+@dataclass(frozen=True)
+class MotionLatest:
+    """The newest epoch of a :class:`MotionBlock`, as floats (what a snapshot of the solution shows).
+
+    ``points``: per monitoring point name, per :data:`POINT_QUANTITIES` name, its value."""
+
+    surge: float
+    sway: float
+    surge_sway_settled: bool
+    heave_period_s: float
+    delayed_t: float
+    delayed_heave: float
+    delayed_heave_rate: float
+    divergence_m: float
+    divergence_alarm: bool
+    points: dict[str, dict[str, float]]
+
+
+def latest(mb: MotionBlock | None) -> MotionLatest | None:
+    """The block's newest epoch (None for a block without epochs)."""
     if mb is None or mb.surge.size == 0:
-        return {}
+        return None
     last = [a[-1].tolist() for a in _point_arrays(mb)]              # per quantity, P floats
     points = {name: {q: float(v[k]) for q, v in zip(POINT_QUANTITIES, last)} for k, name in enumerate(mb.names)}
-    return {"surge": float(mb.surge[-1]), "sway": float(mb.sway[-1]),
-            "surge_sway_settled": bool(mb.surge_sway_settled[-1]), "heave_period_s": float(mb.heave_period[-1]),
-            "delayed_t": float(mb.delayed_t[-1]), "delayed_heave": float(mb.delayed_heave[-1]),
-            "delayed_heave_rate": float(mb.delayed_heave_rate[-1]),
-            "heave_divergence_m": float(mb.heave_divergence[-1]),
-            "heave_divergence_alarm": bool(mb.divergence_alarm[-1]), "points": points}
+    return MotionLatest(float(mb.surge[-1]), float(mb.sway[-1]), bool(mb.surge_sway_settled[-1]),
+                        float(mb.heave_period[-1]), float(mb.delayed_t[-1]), float(mb.delayed_heave[-1]),
+                        float(mb.delayed_heave_rate[-1]), float(mb.heave_divergence[-1]),
+                        bool(mb.divergence_alarm[-1]), points)

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from seapath import config as config_mod
 from seapath.fusion.heave import RealtimeHeave
-from seapath.fusion.lever import MotionBlock, MotionPoints, NavSegment, snapshot_values
+from seapath.fusion.lever import MotionBlock, MotionLatest, MotionPoints, NavSegment, latest
 from seapath.fusion.mru import Mru
 from seapath.fusion.navigator import QUALITY_DR, QUALITY_NONE, PositionTracker
 from seapath.fusion.plausible import bad_times, held_increments, imu_problems, record_problem
@@ -129,7 +129,7 @@ class Snapshot:
     delayed_heave_rate: float = math.nan
     heave_divergence_m: float = math.nan
     heave_divergence_alarm: bool = False
-    points: dict = field(default_factory=dict)   # name -> {"heave": ..., "lat": ...} (fusion.lever.snapshot_values)
+    points: dict = field(default_factory=dict)   # name -> {"heave": ..., "lat": ...} (fusion.lever.MotionLatest)
     health: Health = Health.NOMINAL       # solution health (seapath.service.health; the daemon sets it)
     imu_health: Health = Health.NOMINAL   # the IMU's health: DEGRADED reduces the attitude flags
     integrity: Health = Health.NOMINAL    # the estimator's own consistency (fusion.integrity): NOMINAL or DEGRADED
@@ -137,6 +137,16 @@ class Snapshot:
     heading_observable: bool = True       # False while the integrity monitor finds heading unobservable
     lever_arm_m: tuple = (math.nan, math.nan, math.nan)   # the smoother's estimate of the IMU-to-antenna lever arm
     lever_arm_sigma_m: float = math.nan                    # its largest 1-sigma per axis
+
+    def show_motion(self, m: MotionLatest | None) -> None:
+        """Surge/sway, delayed heave, the divergence alarm and the points of a block's newest epoch."""
+        if m is None:
+            return
+        self.surge, self.sway, self.surge_sway_settled = m.surge, m.sway, m.surge_sway_settled
+        self.heave_period_s, self.delayed_t = m.heave_period_s, m.delayed_t
+        self.delayed_heave, self.delayed_heave_rate = m.delayed_heave, m.delayed_heave_rate
+        self.heave_divergence_m, self.heave_divergence_alarm = m.divergence_m, m.divergence_alarm
+        self.points = m.points
 
 
 @dataclass
@@ -390,8 +400,7 @@ class Processor:
         block, seg = self._unfinished
         self._unfinished = None
         block.motion = self.chain.rest(seg)
-        for key, value in snapshot_values(block.motion).items():
-            setattr(self.snapshot, key, value)
+        self.snapshot.show_motion(latest(block.motion))
 
     def _hand_imu_to_smoother(self) -> None:
         if self._to_smoother_imu is not None:
