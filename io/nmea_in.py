@@ -57,11 +57,12 @@ import math
 import re
 from collections import Counter
 from dataclasses import dataclass, replace
-from typing import Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import pynmea2
 
 from seapath.fusion.types import CourseOverGround, GnssFix, Heading, SpeedLog, UtcTime
+from seapath.io.codec import SentenceTable, decode_rows, wire_width
 from seapath.io.nmea import KNOT_MPS
 from seapath.io.nmea_fields import (angle_ddmm, ddmmyy, field_at, heading_deg, in_range, integer,
                                     knots_or_kmh, letter, num, required, time_of_day, units,
@@ -70,6 +71,7 @@ from seapath.io.nmea_frame import Frame, FramingPolicy, Reject, unframe
 from seapath.io.nmea_records import (ACCEPTED, Decoded, GnssErrorStats, RateOfTurn, Reason,
                                      Record, Rejection, SxnAttitude, SxnQuality, SxnRates,
                                      frozen_tags)
+from seapath.io.psxn import PSXN20, PSXN23, PSXN24
 
 __all__ = ["NmeaInputPolicy", "NmeaDecoder", "NmeaGnssAssembler", "TagSequenceMonitor",
            "Route", "ROUTES", "Reason", "Decoded", "Rejection", "ACCEPTED"]
@@ -238,32 +240,32 @@ def _vhw(f: Sequence[str], c: _Ctx) -> tuple[Record, ...]:
     return (SpeedLog(t=c.t, longitudinal=speed, ground=False),)
 
 
+def _sxn_message(table: SentenceTable, f: Sequence[str]) -> Any:
+    """A ``$PSXN`` row decoded by its table in :mod:`seapath.io.psxn`, the rule it is encoded by
+    (``f[0]`` is the sub-address); every value field empty is invalid data."""
+    body = f[1:1 + wire_width(table.rows)]
+    if all(not x.strip() for x in body):
+        raise Reject(Reason.INVALID_DATA, f"PSXN,{f[0]} fields are all empty (no data)")
+    return table.message(**decode_rows(table.rows, body))
+
+
 def _sxn20(f: Sequence[str], c: _Ctx) -> tuple[Record, ...]:
-    q = [integer(f, i, "PSXN,20 quality") for i in range(1, 5)]
-    if any(v not in (0, 1, 2) for v in q):
+    q = _sxn_message(PSXN20, f)
+    if any(v not in (0, 1, 2) for v in (q.horizontal, q.height, q.heading, q.roll_pitch)):
         raise Reject(Reason.BAD_FIELD, f"PSXN,20: expected qualities 0/1/2, found {f[1:5]}")
-    return (SxnQuality(c.t, *q),)   # type: ignore[arg-type]
-
-
-def _sxn_values(f: Sequence[str], names: tuple[str, ...]) -> list[float]:
-    vals = [num(f, i + 1, n) for i, n in enumerate(names)]
-    if all(math.isnan(v) for v in vals):
-        raise Reject(Reason.INVALID_DATA, "PSXN fields are all empty (no data)")
-    return vals
+    return (SxnQuality(c.t, q.horizontal, q.height, q.heading, q.roll_pitch),)
 
 
 def _sxn23(f: Sequence[str], c: _Ctx) -> tuple[Record, ...]:
     """``$PSXN,23``: roll + port up, pitch + bow up, heave + down (= our conventions)."""
-    roll, pitch, heading, heave = _sxn_values(f, ("roll", "pitch", "heading", "heave"))
-    in_range(heading, 0.0, 360.0, "heading")
-    return (SxnAttitude(c.t, math.radians(roll), math.radians(pitch),
-                        math.radians(heading) % TWO_PI, heave),)
+    a = _sxn_message(PSXN23, f)
+    return (SxnAttitude(c.t, a.roll, a.pitch, a.heading, a.heave_down),)
 
 
 def _sxn24(f: Sequence[str], c: _Ctx) -> tuple[Record, ...]:
-    """``$PSXN,24``: deg/s about x, y, z (+ port up, + bow up, + to starboard), m/s + down."""
-    rr, pr, yr, vv = _sxn_values(f, ("roll rate", "pitch rate", "yaw rate", "heave rate"))
-    return (SxnRates(c.t, math.radians(rr), math.radians(pr), math.radians(yr), vv),)
+    """``$PSXN,24``: rad/s about x, y, z (+ port up, + bow up, + to starboard), m/s + down."""
+    r = _sxn_message(PSXN24, f)
+    return (SxnRates(c.t, r.roll_rate, r.pitch_rate, r.yaw_rate, r.heave_rate_down),)
 
 
 # ---------------------------------------------------------------- routing table

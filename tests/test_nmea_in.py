@@ -158,6 +158,19 @@ def test_psxn() -> None:
     rejected(sentence("PSXN,99,1"), Reason.UNKNOWN_SENTENCE)
 
 
+def test_psxn_is_read_by_the_rule_it_is_written_by() -> None:
+    """The input decoder and the encoder share io.psxn's field table: what we write reads back
+    exactly, and the table's limits (pitch within +-90 deg) hold on input too."""
+    from seapath.io import psxn
+    att = psxn.Psxn23(R(-2.5), R(1.25), R(359.99), -0.32)
+    (rec,) = ok(psxn.PSXN23.encode(att)).records
+    assert (rec.roll, rec.pitch, rec.heading, rec.heave) == (att.roll, att.pitch, att.heading, att.heave_down)
+    (rates,) = ok(psxn.encode_psxn24(R(0.5), R(-0.2), R(0.21), 0.05)).records
+    assert rates.roll_rate == pytest.approx(R(0.5), abs=1e-15) and rates.heave_rate == 0.05
+    rejected(sentence("PSXN,23,1.00,95.00,10.00,0.10"), Reason.BAD_FIELD)
+    rejected(sentence("PSXN,23,,,,"), Reason.INVALID_DATA)
+
+
 # ---------------------------------------------------------------- framing
 
 def test_iec450_header_and_tag_blocks() -> None:
