@@ -15,7 +15,15 @@ import numpy as np
 NAN = math.nan
 
 
-class Status(StrEnum):
+class _Named(StrEnum):
+    """A state that prints, joins, pickles and compares as its name; its repr is the name's too,
+    so a logged dict of states reads ``'NOMINAL'``, not ``<Health.NOMINAL: 'NOMINAL'>``."""
+
+    def __repr__(self) -> str:
+        return repr(self.value)
+
+
+class Status(_Named):
     """The MRU core's alignment (:mod:`seapath.fusion.mru`): levelling on gravity, then aligning
     until its sigmas are below the configured limits, then aligned. Written as the ``status``
     column of the solution and on zenoh; a ``str``, so it prints and compares as its name."""
@@ -25,7 +33,7 @@ class Status(StrEnum):
     NOMINAL = "NOMINAL"
 
 
-class Health(StrEnum):
+class Health(_Named):
     """A health verdict: of a sensor or of the solution (:mod:`seapath.service.health`), and the
     estimator's own consistency (:mod:`seapath.fusion.integrity`, which uses ALIGNING,
     NOMINAL and DEGRADED). Written as the ``health`` column and on zenoh."""

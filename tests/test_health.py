@@ -121,3 +121,14 @@ def test_the_smoothers_warm_up_is_no_complaint_about_the_fixes() -> None:
     c = proc.gnss.counters
     assert c.get("smoother_warming_up", 0) > 0 and c["smoother_feedback"] > 0
     assert c.get("smoother_unhealthy", 0) == 0
+
+
+def test_states_read_as_their_names_in_logs_files_and_json() -> None:
+    """Health and Status are enums in the code and plain names everywhere they are written."""
+    import json
+    from seapath.fusion.types import Status
+    report = {"imu": {"state": Health.NOMINAL}, "solution": {"state": Health.ALIGNING, "mru": Status.LEVELLING}}
+    assert str(report) == "{'imu': {'state': 'NOMINAL'}, 'solution': {'state': 'ALIGNING', 'mru': 'LEVELLING'}}"
+    assert json.dumps(report) == json.dumps({"imu": {"state": "NOMINAL"},
+                                             "solution": {"state": "ALIGNING", "mru": "LEVELLING"}})
+    assert ",".join([Status.NOMINAL, Health.DEGRADED]) == "NOMINAL,DEGRADED" and f"{Health.INVALID:8s}|" == "INVALID |"
