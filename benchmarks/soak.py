@@ -69,8 +69,8 @@ def sample(daemon, t_wall0: float) -> dict:
         except (NotImplementedError, OSError):
             row["smoother_queue"] = -1
         row["smoother_pending_results"] = len(link._done)
-    if daemon._link is not None:
-        row["zenoh_queue"] = daemon._link._queue.qsize()
+    if daemon.link is not None:
+        row["zenoh_queue"] = daemon.link._queue.qsize()
     if proc is not None and proc.gnss is not None:
         row["smoother_due"] = len(proc.gnss._due)
         row["delayed_held"] = len(proc.gnss.delayed)

@@ -211,7 +211,7 @@ class Daemon:
         self.states: SolutionHealth | None = None   # the health state machines, after start
         self.log_files: Any = None                  # seapath.logsetup.LogFiles: reopened on SIGHUP
         self.reopen = threading.Event()             # set by SIGHUP; the loop reopens the log files
-        self._link: ZenohLink | None = None         # [zenoh]: publications, queryables, liveliness
+        self.link: ZenohLink | None = None          # [zenoh]: publications, queryables, liveliness
         self.realtime: RealtimeThreads | None = None  # [scheduling]: the threads given SCHED_FIFO, during run()
         self.wake: WakeLatency | None = None          # [scheduling] cpu_wake_latency_us, held during run()
         self._activity: dict[str, tuple[int, int]] = {}
@@ -246,12 +246,13 @@ class Daemon:
         publisher = Publisher(cfg.output, self.stdout)
         writer = self._solution_writer()
         log.info("effective configuration: %s", config_mod.effective(cfg))
-        loop = _Loop(self, cfg, source, proc, publisher, writer)
+        path = _CriticalPath()
         if cfg.zenoh.enabled:
             # the zenoh thread pauses from an IMU sample's arrival until its telegrams are out
             ready = source.imu_ready
-            self._link = ZenohLink(cfg, hold=None if ready is None else lambda: loop.critical or ready.is_set())
-            self._link.start()
+            self.link = ZenohLink(cfg, hold=None if ready is None else lambda: path.busy or ready.is_set())
+            self.link.start()
+        loop = _Loop(self, cfg, source, proc, publisher, writer, self.link, path)
         source.start()
         rt = RealtimeThreads(cfg.scheduling.realtime_priority, cfg.scheduling.realtime_cpu)
         threads = source.realtime_threads()
@@ -270,8 +271,8 @@ class Daemon:
             proc.close()
             source.close()
             publisher.close()
-            if self._link:
-                self._link.close()
+            if self.link:
+                self.link.close()
             for w in (writer, loop.delayed_writer):
                 if w is not None:
                     try:
@@ -280,7 +281,7 @@ class Daemon:
                         log.error("closing %s: %s", w.path, e)
             if loop.tty:
                 self.stderr.write("\n")
-            self._log_health(source, publisher)
+            self.log_health(source, publisher)
             log.info("stopped at t=%.2f s; counters %s; outputs %s; latency %s", proc.snapshot.t,
                      proc.snapshot.counters, [(p.describe(), p.sent, p.dropped) for p in publisher.ports],
                      self.latency.summary() if source.live else "n/a (simulator)")
@@ -313,7 +314,7 @@ class Daemon:
         s.imu_health = self.states.imu.state
         return s.health
 
-    def _log_health(self, source: Source, publisher: Publisher) -> None:
+    def log_health(self, source: Source, publisher: Publisher) -> None:
         """Refresh :attr:`health` and log it."""
         log.info("health: %s", self.refresh_health(source, publisher))
 
@@ -330,8 +331,8 @@ class Daemon:
             self.health["scheduling"] = self.realtime.report()
         if self.wake is not None and self.wake.limit_us >= 0:
             self.health.setdefault("scheduling", {}).update(self.wake.report())
-        if self._link:
-            self.health["zenoh"] = self._link.health()
+        if self.link:
+            self.health["zenoh"] = self.link.health()
         if self._proc is not None and self._proc.gnss is not None:
             self.health["smoother"] = self._proc.gnss.stats()
         return self.health
@@ -389,13 +390,20 @@ class _Collector:
             gc.enable()
 
 
+class _CriticalPath:
+    """True from the drain of a step with IMU data until its telegrams are out: the zenoh
+    thread holds back meanwhile (``ZenohLink(hold=...)``)."""
+
+    busy = False
+
+
 class _Loop:
     """The daemon's loop steps (module doc); one instance per :meth:`Daemon.run`."""
 
-    def __init__(self, d: Daemon, cfg: config_mod.Config, source: Source,
-                 proc: Processor, publisher: Publisher, writer: SolutionWriter | None) -> None:
+    def __init__(self, d: Daemon, cfg: config_mod.Config, source: Source, proc: Processor, publisher: Publisher,
+                 writer: SolutionWriter | None, link: ZenohLink | None, path: _CriticalPath) -> None:
         self.d, self.cfg, self.source, self.proc = d, cfg, source, proc
-        self.publisher, self.writer = publisher, writer
+        self.publisher, self.writer, self.link, self.path = publisher, writer, link, path
         self.stepper = NavStepper(proc)
         self.decoder, self.assembler = NmeaDecoder(), NmeaGnssAssembler()
         self.tty = d.stderr.isatty()
@@ -407,7 +415,6 @@ class _Loop:
         self._write_failed = False
         self.delayed_writer: DelayedWriter | None = None   # the smoother's lagged estimates, beside the solution
         self._blocks: list[SolutionBlock] = []     # solved since the last batch (CSV and zenoh, every BATCH_S)
-        self.critical = False              # from the drain of a step with IMU data until its telegrams are out
         self._last_batch = -math.inf
 
     def run(self) -> None:
@@ -436,7 +443,7 @@ class _Loop:
         source.wait(WATCHDOG_S)            # live: until data come; the simulator makes its block at once
         mark = probe.mark if probe is not None else _no_mark
         mark(1)
-        self.critical = source.live
+        self.path.busy = source.live
         block = source.next_block()
         events = list(block.records)
         for t, text in block.lines:
@@ -452,7 +459,7 @@ class _Loop:
             self.t0 = float(block.imu.t[0]) if self.t0 is None else self.t0
             self._wall_last_imu = time.monotonic()
         self._publish(s, block, have_imu)
-        self.critical = False
+        self.path.busy = False
         mark(4)
         proc.add_events(source.records_after_telegrams())   # live NMEA, decoded now (processor doc)
         proc.settle()                     # the rest of the block, records, the smoother's answer: after the telegrams
@@ -495,8 +502,8 @@ class _Loop:
             self._last_batch = now
             joined = self._take_blocks()
         self._write_solution(joined, now)
-        if d._link and batch:
-            d._link.push(joined, s, lambda: d.refresh_health(self.source, self.publisher))
+        if self.link and batch:
+            self.link.push(joined, s, lambda: d.refresh_health(self.source, self.publisher))
         if now - self.last_status >= self.cfg.log.status_interval_s:
             self.last_status = now
             ok, bad = self.source.nmea_counts(self.decoder)
@@ -507,7 +514,7 @@ class _Loop:
             d.reopen_logs()
         if now - self.last_health >= HEALTH_LOG_INTERVAL_S or d.stop.is_set():
             self.last_health = now
-            d._log_health(self.source, self.publisher)
+            d.log_health(self.source, self.publisher)
 
     def _take_blocks(self) -> SolutionBlock | None:
         blocks, self._blocks = self._blocks, []
@@ -540,8 +547,8 @@ class _Loop:
         joined = self._take_blocks()
         if joined is not None:
             self._write_solution(joined, time.monotonic())
-            if self.d._link and self.proc.snapshot is not None:
-                self.d._link.push(joined, self.proc.snapshot, self.d.health)
+            if self.link and self.proc.snapshot is not None:
+                self.link.push(joined, self.proc.snapshot, self.d.health)
 
     def _pace(self, s: Snapshot) -> bool:
         """Sleep until the wall clock catches up with the simulator; True when the duration is reached."""
