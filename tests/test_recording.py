@@ -31,7 +31,10 @@ def test_chunks_come_back_exactly_in_order(tmp_path: Path) -> None:
 
 
 def test_rotation_and_bounded_total(tmp_path: Path) -> None:
-    sec = RecordingSection(max_file_bytes=20_000, max_total_bytes=60_000, flush_interval_s=0.05)
+    # a flush writes what is buffered, at most max_buffer_bytes (beyond it the recorder drops and counts):
+    # so the bound below holds however late the writer thread runs on a loaded machine
+    sec = RecordingSection(max_file_bytes=20_000, max_total_bytes=60_000, flush_interval_s=0.05,
+                           max_buffer_bytes=10_000)
     w = RecordingWriter(tmp_path, {"config": {}}, sec)
     for now, chunks in ticks(1500, size=120):                 # ~200 kB in all
         w.write_tick(now, chunks)
@@ -41,7 +44,7 @@ def test_rotation_and_bounded_total(tmp_path: Path) -> None:
     parts = sorted(w.directory.glob("part-*.sprec"))
     total = sum(p.stat().st_size for p in parts)
     assert w.stats.files > 5 and w.stats.files_deleted > 0 and len(parts) < w.stats.files
-    assert total <= 60_000 + 20_000 + 10_000                   # bound + the part being written
+    assert total <= 60_000 + 20_000 + 10_000      # bound + the part being written (a part + one flush)
     rec = open_recording(w.directory)
     assert rec.warnings and "earlier parts were deleted" in rec.warnings[0]
     got = list(rec.ticks())

@@ -43,9 +43,11 @@ def live(tmp_path_factory):
     return _live_run(tmp_path_factory.mktemp("live"))
 
 
-def _live_run(tmp: Path, meanwhile=None, sensor_s: float = 16.0):
+def _live_run(tmp: Path, meanwhile=None, sensor_s: float = 16.0, until=None):
     """``sensor_s`` of the simulator sent at 4x to a daemon on a pty and a UDP port;
-    ``meanwhile(daemon)`` runs in a thread of its own while it lasts."""
+    ``meanwhile(daemon)`` runs in a thread of its own while it lasts. With ``until(daemon)``
+    the sending stops as soon as that holds (``sensor_s`` is then only a bound): what a test
+    waits for must not depend on how fast the machine is."""
     master, slave, path = serial_pair()
     udp_port = free_udp_port()
     speedup = 4.0
@@ -64,7 +66,15 @@ def _live_run(tmp: Path, meanwhile=None, sensor_s: float = 16.0):
         side.start()
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     emitter = SimulatorEmitter(fd_writer(master), lambda b: tx.sendto(b, ("127.0.0.1", udp_port)), speedup=speedup)
-    emitter.run(duration_s=sensor_s)
+    if until is None:
+        emitter.run(duration_s=sensor_s)
+    else:
+        sender = threading.Thread(target=emitter.run, kwargs={"duration_s": sensor_s}, daemon=True)
+        sender.start()
+        while sender.is_alive() and not until(daemon):
+            time.sleep(0.05)
+        emitter.stop()
+        sender.join(timeout=60)
     deadline = time.monotonic() + 120.0   # a bound for a hang, not a speed requirement
     while time.monotonic() < deadline and not (
             daemon.states is not None and daemon.states.imu.state == "INVALID" and _frames(daemon) == emitter.frames):
@@ -117,7 +127,11 @@ def test_a_live_smoother_restart_replays_at_the_same_call(tmp_path: Path) -> Non
                 return
             time.sleep(0.02)
 
-    tmp, daemon, _ = _live_run(tmp_path / "live", kill_the_smoother, sensor_s=30.0)   # restarted, warm again
+    def fed_back_again(daemon) -> bool:
+        return bool(killed) and killed[0].counters["smoother_feedback"] > 20
+
+    # restarted, warm again: the data go on until the new smoother has fed back (at most 240 s of them)
+    tmp, daemon, _ = _live_run(tmp_path / "live", kill_the_smoother, sensor_s=240.0, until=fed_back_again)
     assert killed and killed[0].counters["smoother_restarts"] == 1
     assert killed[0].counters["smoother_feedback"] > 20          # the new smoother fed back too
     logs = tmp / "logs"
