@@ -27,3 +27,5 @@ Frames, signs and units (declared once, here)
 import math
 
 DEG = math.pi / 180.0     # one degree in radians: ``x_deg * DEG`` is radians, ``x_rad / DEG`` degrees
+G0 = 9.80665              # standard gravity [m/s^2]: the unit of the g and mg of datasheets and config
+MG = 9.80665e-3           # one milli-g [m/s^2] (written out: the same bits as the literal everywhere)

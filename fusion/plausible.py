@@ -33,10 +33,11 @@ from typing import Any
 
 import numpy as np
 
+from . import G0
 from .types import CourseOverGround, GnssFix, GnssVelocity, Heading, SpeedLog
 
 MAX_RATE_RAD_S = 50.0
-MAX_ACCEL_M_S2 = 50.0 * 9.80665
+MAX_ACCEL_M_S2 = 50.0 * G0
 MAX_ABS_LAT_RAD = math.radians(89.9)
 H_RANGE_M = (-1.0e4, 1.0e5)
 POS_SIGMA_RANGE_M = (1.0e-4, 1.0e4)

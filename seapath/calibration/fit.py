@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 
 from seapath.calibration.calfile import dump_calibration, load_calibration
 from seapath.errors import SeapathError
-from seapath.fusion import DEG, calfit, rotation
+from seapath.fusion import DEG, G0, calfit, rotation
 from seapath.fusion.calibration import ImuCalibration, MagCalibration, TriadCalibration
 from seapath.sim import calsession
 
@@ -134,7 +134,7 @@ class Limits:
     nonlinearity: float         # |n2 x + n3 x^2| at full scale, fraction of the reading
 
 
-LIMITS = {"gyro": Limits(2.5 * DEG, 0.06, 3.0 * DEG, 0.2), "accel": Limits(0.08 * 9.80665, 0.06, 3.0 * DEG, 0.01)}
+LIMITS = {"gyro": Limits(2.5 * DEG, 0.06, 3.0 * DEG, 0.2), "accel": Limits(0.08 * G0, 0.06, 3.0 * DEG, 0.01)}
 """About 6 sigma of a raw MEMS unit (:data:`seapath.sim.sensors.GRADES` ``raw_mems``) over -10..50 C."""
 UNITS = {"gyro": "rad/s", "accel": "m/s^2"}
 PARAM_UNITS = {"gyro": ("rad/s", "rad/s/K", "rad/s/K^2", "-", "1/K", "1/K^2", "s/rad", "s^2/rad^2", "rad", "rad"),

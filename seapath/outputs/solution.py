@@ -37,6 +37,7 @@ from typing import TextIO
 
 import numpy as np
 
+from seapath.fusion import MG
 from seapath.fusion.lever import POINT_QUANTITIES, MotionBlock, point_columns
 from seapath.fusion.rotation import dcm_to_euler
 from seapath.service.processor import SolutionBlock
@@ -217,7 +218,7 @@ class DelayedWriter:
             sa = [math.sqrt(e.cov_att_n[i, i]) * deg for i in range(3)] if e.cov_att_n is not None else [math.nan] * 3
             sh = math.sqrt(e.cov_pos_n[0, 0] + e.cov_pos_n[1, 1]) if e.cov_pos_n is not None else math.nan
             row = [e.t, e.lat * deg, e.lon * deg, e.h, *e.vel_n, r, p, h, *sa, sh,
-                   *(np.asarray(e.accel_bias_b) / 9.80665e-3), *(np.asarray(e.gyro_bias_b) * deg * 3600.0)]
+                   *(np.asarray(e.accel_bias_b) / MG), *(np.asarray(e.gyro_bias_b) * deg * 3600.0)]
             self._f.write(",".join("" if not math.isfinite(x) else fm % x for fm, x in zip(self.FORMATS, row)) + "\n")
         self.rows += len(estimates)
 

@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from seapath.fusion import DEG, rotation
+from seapath.fusion import DEG, MG, rotation
 from seapath.fusion.integrity import IntegrityMonitor
 from seapath.fusion.mru import Mru, MruBlock
 from seapath.fusion.navigator import PositionTracker
@@ -369,9 +369,9 @@ class GnssAiding:
             accel_noise_mps_sqrt_s=imu.accel_vrw_m_per_s_per_sqrt_h / 60.0 * s.noise_inflation,
             gyro_bias_rw_rad_s_sqrt_s=imu.gyro_bias_instability_deg_per_s * DEG
             / math.sqrt(imu.gyro_bias_instability_time_s),
-            accel_bias_rw_mps2_sqrt_s=imu.accel_bias_instability_mg * 9.80665e-3
+            accel_bias_rw_mps2_sqrt_s=imu.accel_bias_instability_mg * MG
             / math.sqrt(imu.gyro_bias_instability_time_s),
-            prior_accel_bias_mps2=imu.accel_residual_bias_mg * 9.80665e-3,
+            prior_accel_bias_mps2=imu.accel_residual_bias_mg * MG,
             prior_gyro_bias_rad_s=imu.gyro_turn_on_bias_deg_per_s * DEG,
             gate_sigma=s.gate_sigma, huber_k=s.huber_k,
             position_correlation_s=s.gnss_position_correlation_s,

@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from seapath import config as config_mod
+from seapath.fusion import MG
 from seapath.fusion.heave import RealtimeHeave
 from seapath.fusion.lever import MotionBlock, MotionLatest, MotionPoints, NavSegment, latest
 from seapath.fusion.mru import Mru
@@ -264,7 +265,7 @@ class Processor:
         self.nav = PositionTracker(tuple(cfg.vessel.lever_arm_imu_to_antenna_m), cfg.aiding.gnss_timeout_s,
                                    cfg.aiding.dead_reckoning_limit_s)
         self.nav.geoid_sep_m = cfg.aiding.geoid_separation_m
-        self._accel_bias_sigma = cfg.imu.accel_residual_bias_mg * 9.80665e-3    # [m/s^2], dead reckoning's sigma
+        self._accel_bias_sigma = cfg.imu.accel_residual_bias_mg * MG    # [m/s^2], dead reckoning's sigma
         self._pending: list[tuple[float, int, Any]] = []
         self._after: list[Any] = []        # records due after the last sample run: applied by settle()
         self._t_last = -math.inf           # the last IMU sample run

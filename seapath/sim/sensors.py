@@ -33,9 +33,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from seapath.fusion import G0
+
 Array = NDArray[np.float64]
 T_REF_C = 20.0
-G0 = 9.80665                       # standard gravity for mg units [m/s^2]
 _DEG = np.pi / 180.0
 
 
